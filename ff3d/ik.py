@@ -575,19 +575,20 @@ class IKSolver:
             raise InvalidPoseError(f"flange pose: expected a (4, 4) matrix, got shape {T.shape}")
         return T
 
-    def _raise(self, status: int, T: FloatArray, info: FloatArray) -> None:
+    def error_for(self, status: int, T: FloatArray, info: FloatArray) -> IKError:
+        """The exception that explains a kernel status code for flange pose ``T``."""
         if status == IK_NOT_FINITE:
-            raise InvalidPoseError("flange pose contains NaN or infinite values")
+            return InvalidPoseError("flange pose contains NaN or infinite values")
         if status == IK_NOT_ORTHONORMAL:
             R = T[:3, :3]
             err = float(np.abs(R.T @ R - np.eye(3)).max())
-            raise InvalidPoseError(
+            return InvalidPoseError(
                 f"flange pose rotation is not orthonormal (max |R^T R - I| = {err:.3g}, det = {np.linalg.det(R):.6g})"
             )
         if status == IK_UNREACHABLE:
             d = float(info[0])
             wc = T[:3, 3] - self.params.c4 * T[:3, 2]
-            raise UnreachableError(
+            return UnreachableError(
                 f"out of reach by {d:.4f} m: wrist centre at {np.round(wc, 4).tolist()} m (world), "
                 f"the arm reaches {self.params.wrist_reach_m:.4f} m from its shoulder axis",
                 d,
@@ -596,16 +597,20 @@ class IKSolver:
             j = int(info[1])
             name = self.robot.joint_names[j]
             v = float(info[2])
-            raise JointLimitError(
+            return JointLimitError(
                 f"beyond the limit of {name}: it would be {math.degrees(v):.2f} deg, limits "
                 f"[{math.degrees(self.robot.lower[j]):.1f}, {math.degrees(self.robot.upper[j]):.1f}] deg",
                 name,
                 v,
             )
         if status == IK_SINGULAR:
-            raise SingularError(
+            return SingularError(
                 "singular pose (wrist centre on the J1 axis or J5 = 0): infinitely many solutions; pass q_prev to choose"
             )
+        return IKError(f"IK status {status}")
+
+    def _raise(self, status: int, T: FloatArray, info: FloatArray) -> None:
+        raise self.error_for(status, T, info)
 
     def solve_all(
         self, T_world_flange: ArrayLike, wrap_near: ArrayLike | None = None

@@ -16,10 +16,11 @@ import math
 
 import numba as nb
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation, Slerp
 
-FloatArray = NDArray[np.float64]
+#: float64 arrays; shapes are stated in each docstring.
+FloatArray = np.ndarray
 
 #: Tolerance for "is this a rotation matrix" (orthonormality and determinant).
 ORTHONORMAL_TOL = 1e-6
