@@ -81,3 +81,29 @@ def robot_urdf(name: str) -> Path:
 def list_robots() -> list[str]:
     """Names of the robot folders that hold a URDF."""
     return sorted(p.parent.name for p in robots_dir().glob("*/*.urdf"))
+
+
+SCENE_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def list_scenes() -> list[str]:
+    """Names (file stems) of the scene files in ``scenes/``."""
+    return sorted({p.stem for p in scenes_dir().iterdir() if p.suffix.lower() in SCENE_SUFFIXES and p.is_file()})
+
+
+def scene_file(name: str) -> Path:
+    """The scene file of a scene name in ``scenes/`` (``case1_ceiling`` or ``case1_ceiling.yaml``).
+
+    Raises:
+        DataPathError: for an unknown name or one that leaves ``scenes/``.
+    """
+    folder = scenes_dir()
+    if Path(name).suffix.lower() in SCENE_SUFFIXES:
+        return resolve_inside(folder, name, "scene")
+    for suffix in SCENE_SUFFIXES:
+        try:
+            return resolve_inside(folder, name + suffix, "scene")
+        except DataPathError as e:
+            if "outside" in str(e) or "absolute" in str(e) or "invalid" in str(e):
+                raise
+    raise DataPathError(f"scene {name!r}: no such scene in scenes/ (scenes: {', '.join(list_scenes())})")
