@@ -38,7 +38,9 @@ def force_magnitude(cx: ArrayLike, kf: ArrayLike, kp: ArrayLike, er: ArrayLike) 
     cx, kf, kp, er = (np.asarray(a, dtype=np.float64) for a in (cx, kf, kp, er))
     x = np.clip((cx - kp) / er, 0.0, 1.0)
     s = 1.0 / (1.0 + np.exp(10.0 * (x - 0.5)))
-    return np.asarray(kf * (s - _S1) / (_S0 - _S1))
+    f = np.clip(kf * (s - _S1) / (_S0 - _S1), 0.0, kf)
+    # the shell's bounds decided on Cx itself, so "at D_max" is exactly zero
+    return np.asarray(np.where(cx >= kp + er, 0.0, np.where(cx <= kp, kf, f)))
 
 
 def printed_eq7(cx: ArrayLike, kf: ArrayLike, kp: ArrayLike, er: ArrayLike) -> FloatArray:
@@ -49,13 +51,13 @@ def printed_eq7(cx: ArrayLike, kf: ArrayLike, kp: ArrayLike, er: ArrayLike) -> F
 
 @nb.njit(cache=True)
 def force_magnitude_nb(cx, kf, kp, er):  # pragma: no cover - compiled
-    x = (cx - kp) / er
-    if x >= 1.0:
+    if cx >= kp + er:
         return 0.0
-    if x <= 0.0:
+    if cx <= kp:
         return kf
+    x = (cx - kp) / er
     s = 1.0 / (1.0 + math.exp(10.0 * (x - 0.5)))
-    return kf * (s - _S1) / (_S0 - _S1)
+    return min(kf, max(0.0, kf * (s - _S1) / (_S0 - _S1)))
 
 
 def cx_of_points(points: ArrayLike, P1: ArrayLike, P2: ArrayLike) -> FloatArray:

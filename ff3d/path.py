@@ -162,7 +162,7 @@ def build_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
         a, b = pts[k], pts[k + 1]
         if spec.follow_surface:
             n = max(1, math.ceil(np.linalg.norm(b - a) / spec.spacing_m))
-            inner = [geometry.closest_on(surface, a + (b - a) * j / n)[0] for j in range(1, n)]
+            inner = [geometry.project_onto(surface, a + (b - a) * j / n) for j in range(1, n)]
             # orientation: the surface normal at every vertex, corrected by the waypoints'
             # overrides (slerped between the two ends)
             Ra_n, Rb_n = planned(a, None), planned(b, None)

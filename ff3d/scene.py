@@ -912,6 +912,28 @@ class SceneGeometry:
         val, q, _ = self.obstacles.with_active(only).min_focal_sum(point, point)
         return q, 0.5 * val
 
+    def project_onto(self, name: str, point: FloatArray) -> FloatArray:
+        """A point on one obstacle's surface under ``point``, for densifying paths.
+
+        Curved primitives are first projected onto their ideal surface (radially), then
+        onto the mesh from there: projecting a point deep inside straight onto a faceted
+        mesh would jitter between facets.
+        """
+        i = self.obstacles.index(name)
+        spec = self.scene.obstacles[i]
+        if spec.shape in ("cylinder", "sphere"):
+            T = spec.T_world_obstacle
+            p = tf.transform_points(tf.invert(T), point)
+            r = spec.size[0]
+            radial = p.copy()
+            if spec.shape == "cylinder":
+                radial[2] = 0.0
+            n = float(np.linalg.norm(radial))
+            if n > 1e-9 and (spec.shape == "sphere" or abs(p[2]) < spec.size[1] / 2):
+                p = p + radial / n * (r - n)
+                point = tf.transform_points(T, p)
+        return self.closest_on(name, point)[0]
+
     def normal_at(self, name: str, point: FloatArray) -> FloatArray:
         """Outward unit normal (world) of a work surface at a point on it.
 

@@ -1,0 +1,95 @@
+"""Stream dynamics: the moment's sign, the spring, and the SO(3) update (eqs 9-14, 18)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ff3d import transforms as tf
+from ff3d.stream import (
+    BRANCH_REPULSIVE,
+    BRANCH_SPRING,
+    BRANCH_SUM,
+    repulsive_moment,
+    select_moment,
+    spring_moment,
+    transferred_force,
+    update_orientation,
+)
+
+KM, DT, KSP = 2.0, 0.1, 2.0  # paper section 4
+
+
+def test_obstacle_on_plus_x_of_the_wrist_moves_it_to_minus_x() -> None:
+    spot = np.array([0.0, 0.0, 3.0])
+    R = np.eye(3)
+    R[:, 2] = [0, 0, 1]  # stream straight up into a ceiling
+    nozzle = spot - 0.4 * R[:, 2]
+    obstacle = nozzle + [0.05, 0.0, 0.0]  # +x of the wrist end
+    F = (nozzle - obstacle) / 0.05 * 20.0  # eq. 8: from the obstacle towards the link
+    M = repulsive_moment(nozzle, spot, [F])
+    R_next = update_orientation(R, M, KM, DT)
+    nozzle_next = spot - 0.4 * R_next[:, 2]
+    assert nozzle_next[0] < nozzle[0] - 1e-3
+    assert abs(nozzle_next[1] - nozzle[1]) < 1e-12
+    # the spot does not move: only the orientation turns about it
+    np.testing.assert_allclose(np.linalg.norm(nozzle_next - spot), 0.4, atol=1e-12)
+    # the sign written with the stream direction (nozzle -> spot) steers into the obstacle
+    wrong = update_orientation(R, np.cross(spot - nozzle, F), KM, DT)
+    assert (spot - 0.4 * wrong[:, 2])[0] > nozzle[0]
+
+
+def test_upper_arm_force_along_the_link_is_dropped() -> None:
+    elbow, shoulder = np.array([0.0, 0.0, 0.6]), np.array([0.0, 0.0, 0.3])
+    F = np.array([3.0, 0.0, 4.0])
+    Fp = transferred_force(F, "perpendicular", elbow, shoulder)
+    np.testing.assert_allclose(Fp, [3.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(transferred_force(F, "direct", elbow, shoulder), F)
+    np.testing.assert_allclose(transferred_force(F, "none", elbow, shoulder), 0.0)
+
+
+def test_spring_brings_a_disturbed_stream_back(rng: np.random.Generator) -> None:
+    R_plan = tf.so3_exp([0.2, -0.4, 1.0])
+    R = tf.so3_exp([0.35, 0.1, -0.2]) @ R_plan
+    err0 = np.linalg.norm(tf.so3_log(R_plan @ R.T))
+    errors = []
+    for _ in range(600):  # 60 s
+        M, branch = select_moment(np.zeros(3), spring_moment(R_plan, R, KSP), any_force=False)
+        assert branch == BRANCH_SPRING
+        R = update_orientation(R, M, KM, DT)
+        errors.append(np.linalg.norm(tf.so3_log(R_plan @ R.T)))
+    errors = np.array(errors)
+    assert np.all(np.diff(errors) < 0)  # monotone return, no overshoot
+    # each step removes Km * 0.5 * Ksp * dt^2 = 2 % of the error
+    assert errors[-1] == pytest.approx(err0 * (1 - KM * 0.5 * KSP * DT * DT) ** 600, rel=1e-6)
+
+
+def test_eq13_as_printed_would_push_away() -> None:
+    R_plan = np.eye(3)
+    R = tf.so3_exp([0.1, 0.0, 0.0])
+    printed = KSP * tf.so3_log(R @ R_plan.T)  # Ksp (A - T): actual minus planned
+    away = update_orientation(R, printed, KM, DT)
+    back = update_orientation(R, spring_moment(R_plan, R, KSP), KM, DT)
+    assert np.linalg.norm(tf.so3_log(away)) > 0.1 > np.linalg.norm(tf.so3_log(back))
+
+
+def test_switching_rule() -> None:
+    M_rep, M_sp = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    assert select_moment(M_rep, M_sp, True)[1] == BRANCH_REPULSIVE
+    np.testing.assert_allclose(select_moment(M_rep, M_sp, True)[0], M_rep)
+    np.testing.assert_allclose(select_moment(M_rep, M_sp, False)[0], M_sp)
+    M, b = select_moment(M_rep, M_sp, True, "sum")
+    assert b == BRANCH_SUM
+    np.testing.assert_allclose(M, [1, 1, 0])
+
+
+def test_update_has_no_euler_singularity_at_a_horizontal_stream() -> None:
+    # stream horizontal (pointing at a wall, +y): Z-Y-X Euler angles are at gimbal lock here
+    R = tf.rotation_between([0, 0, 1], [0, 1, 0])
+    for M in ([0.3, 0, 0], [0, 0.3, 0], [0, 0, 0.3], [0.2, -0.1, 0.3]):
+        R_next = update_orientation(R, np.array(M), KM, DT)
+        assert tf.is_rotation(R_next, 1e-12)
+        # the rotation is exactly exp of the commanded rotation vector, in any direction
+        np.testing.assert_allclose(
+            tf.so3_log(R_next @ R.T), KM * 0.5 * np.array(M) * DT * DT, atol=1e-12
+        )
