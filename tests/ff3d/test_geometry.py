@@ -82,7 +82,7 @@ def test_bvh_equals_brute_force_over_many_queries(rng: np.random.Generator) -> N
     for _ in range(400):
         A = rng.uniform(-1.2, 1.2, 3)
         B = A + rng.normal(size=3) * rng.uniform(0.01, 0.5)
-        val, point, o = obstacles.min_focal_sum(A, B)
+        val, point, _ = obstacles.min_focal_sum(A, B)
         best = math.inf
         for i in range(len(meshes)):
             v, _ = triangles_min_focal_sum(obstacles.world_triangles(i), A, B)

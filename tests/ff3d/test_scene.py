@@ -218,7 +218,7 @@ def test_primitive_normals_and_closest_points() -> None:
     np.testing.assert_allclose(n, [0, math.sin(0.7), -math.cos(0.7)], atol=1e-9)
     q, d = g.closest_on("ball", np.array([2.0, 0.0, 1.0]))
     assert d == pytest.approx(0.7, abs=2e-3)  # tessellated sphere
-    assert tf.is_rotation(np.eye(3))
+    assert np.linalg.norm(q - [2.0, 0.0, 0.0]) == pytest.approx(0.3, abs=2e-3)
 
 
 def test_parse_scene_text_accepts_json_and_yaml() -> None:
