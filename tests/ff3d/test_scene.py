@@ -11,7 +11,6 @@ import pytest
 import trimesh
 import yaml
 
-from ff3d import transforms as tf
 from ff3d.data import scene_file
 from ff3d.scene import (
     SceneError,
