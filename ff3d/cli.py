@@ -1,0 +1,323 @@
+"""The ``ff3d`` command.
+
+::
+
+    ff3d plan SCENE [--out PLAN.json] [--csv JOINTS.csv] [--plot FIGURE.png]
+                    [--no-field | --compare] [--no-verify]
+    ff3d export-scene SCENE OUT.glb
+    ff3d scenes
+    ff3d check SCENE
+    ff3d app [--scene SCENE] [--host 127.0.0.1] [--port 8080]
+    ff3d api [--host 127.0.0.1] [--port 8000]
+    ff3d serve [--host 127.0.0.1] [--api-port 8000] [--app-port 8080] [--scene SCENE]
+    ff3d bench [--quick] [--json OUT.json]
+
+SCENE is a scene file or the name of one in ``scenes/``. Exit codes: 0 done (a plan that
+completed, even with collisions, which are reported), 1 a plan stopped by an IK failure,
+2 bad input (the message names the file and field) or a missing component.
+
+Imports are lazy: ``ff3d scenes`` and ``--help`` load no geometry or compiled code, and
+``app``, ``api``, ``serve`` and ``bench`` import their modules only when run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import importlib.util
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ff3d.data import DataPathError, list_scenes, scene_file
+
+if TYPE_CHECKING:
+    from ff3d.planner import Trajectory
+    from ff3d.scene import Scene
+
+EXIT_OK = 0
+EXIT_IK_FAILURE = 1
+EXIT_BAD_INPUT = 2
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_SCENE = "case1_ceiling"
+
+
+class CLIError(Exception):
+    """A message for stderr and exit code 2 (bad input, missing component)."""
+
+
+def _input_errors() -> tuple[type[BaseException], ...]:
+    from ff3d.planner import PlanError
+    from ff3d.robot import RobotModelError
+    from ff3d.scene import SceneError
+
+    return (SceneError, PlanError, DataPathError, RobotModelError)
+
+
+def resolve_scene_path(arg: str) -> Path:
+    """A scene file: ``arg`` itself if it is a file (or names one by a path), else the
+    scene of that name in ``scenes/``.
+
+    Raises:
+        DataPathError: an unknown scene name.
+        SceneError: a path to a file that does not exist.
+    """
+    from ff3d.scene import SceneError
+
+    p = Path(arg)
+    if p.is_file():
+        return p
+    if os.sep in arg or "/" in arg or (os.altsep and os.altsep in arg):
+        raise SceneError("", "no such scene file", arg)
+    return scene_file(arg)
+
+
+def read_scene(arg: str) -> Scene:
+    """Load and validate a scene given as a file or a name in ``scenes/``."""
+    from ff3d.scene import load_scene
+
+    return load_scene(resolve_scene_path(arg))
+
+
+# ---------------------------------------------------------------------------------------
+# commands
+
+
+def _verification_available() -> bool:
+    try:
+        return importlib.util.find_spec("ff3d.verify") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _plan(scene: Scene, verify: bool) -> Trajectory:
+    from ff3d.planner import plan
+
+    return plan(scene, verify=verify)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from ff3d import export
+
+    scene = read_scene(args.scene)
+    if args.no_field:
+        scene = scene.replace(planner=dataclasses.replace(scene.planner, fields=False))
+    verify = not args.no_verify
+    if verify and not _verification_available():
+        print(
+            "warning: the exact verification (ff3d.verify) is not installed; "
+            "planned without it (clearance and collisions are not reported)",
+            file=sys.stderr,
+        )
+        verify = False
+    traj = _plan(scene, verify)
+    off = None
+    if args.compare:
+        off_scene = scene.replace(planner=dataclasses.replace(scene.planner, fields=False))
+        off = _plan(off_scene, verify)
+
+    if off is None:
+        print(export.summary_table(traj.summary()))
+    else:
+        print(export.summary_table(traj.summary(), compare=off.summary()))
+    try:
+        if args.out:
+            export.write_plan_json(traj, args.out)
+        if args.csv:
+            export.write_joints_csv(traj, args.csv)
+        if args.plot:
+            export.plan_figure(traj, args.plot, compare=off)
+    except OSError as e:
+        raise CLIError(f"cannot write {e.filename or ''}: {e.strerror or e}") from None
+
+    for what, name in (("plan", args.out), ("joints", args.csv), ("figure", args.plot)):
+        if name:
+            print(f"wrote {what}: {name}")
+    collisions = traj.summary().get("collisions")
+    if collisions:
+        print(f"warning: {len(collisions)} collision(s) in the plan (see above)", file=sys.stderr)
+    if traj.ik_failure is not None:
+        print(f"plan stopped: {traj.ik_failure.message}", file=sys.stderr)
+        return EXIT_IK_FAILURE
+    return EXIT_OK
+
+
+def cmd_export_scene(args: argparse.Namespace) -> int:
+    from ff3d.export import write_scene_glb
+
+    scene = read_scene(args.scene)
+    try:
+        write_scene_glb(scene, args.out)
+    except OSError as e:
+        raise CLIError(f"cannot write {e.filename or args.out}: {e.strerror or e}") from None
+    print(f"wrote {args.out}: {len(scene.obstacles)} obstacles of scene {scene.name!r}")
+    return EXIT_OK
+
+
+def cmd_scenes(args: argparse.Namespace) -> int:
+    for name in list_scenes():
+        print(name)
+    return EXIT_OK
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """Validate the file, then build what planning needs (meshes, path, step count)."""
+    from ff3d.planner import prepare
+
+    scene = read_scene(args.scene)
+    prep = prepare(scene)
+    n = prep.path.n_steps(scene.planner.speed_mps, scene.planner.dt_s)
+    print(
+        f"OK: {scene.name}: {len(scene.obstacles)} obstacles, {len(scene.fields)} protected links,"
+        f" path {prep.path.length_m:.3f} m on {scene.path.surface if scene.path else '-'}"
+        f" ({n} steps of {scene.planner.dt_s:g} s)"
+    )
+    return EXIT_OK
+
+
+def _component(module: str, attr: str, what: str) -> Callable[..., Any]:
+    """``module.attr``, imported now; a :class:`CLIError` if it is not there."""
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as e:
+        raise CLIError(f"{what} is not available: cannot import {module} ({e})") from None
+    fn = getattr(mod, attr, None)
+    if not callable(fn):
+        raise CLIError(f"{what} is not available: {module} has no {attr}()")
+    return fn  # type: ignore[no-any-return]
+
+
+def _check_scene_arg(arg: str) -> None:
+    read_scene(arg)  # bad input exits 2 before a server starts
+
+
+def _result(value: Any) -> int:
+    return value if isinstance(value, int) and not isinstance(value, bool) else EXIT_OK
+
+
+def cmd_app(args: argparse.Namespace) -> int:
+    run_app = _component("app.viewer", "run_app", "the browser app")
+    _check_scene_arg(args.scene)
+    return _result(run_app(scene=args.scene, host=args.host, port=args.port))
+
+
+def cmd_api(args: argparse.Namespace) -> int:
+    run_api = _component("app.api", "run_api", "the REST API")
+    return _result(run_api(host=args.host, port=args.port))
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    run_serve = _component("app.serve", "run_serve", "the app and API server")
+    _check_scene_arg(args.scene)
+    return _result(
+        run_serve(host=args.host, api_port=args.api_port, app_port=args.app_port, scene=args.scene)
+    )
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    bench_main = _component("app.bench", "main", "the benchmark")
+    return _result(bench_main(quick=args.quick, json_path=args.json))
+
+
+# ---------------------------------------------------------------------------------------
+# parser
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {port}")
+    return port
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ff3d",
+        description="3D force field (3D-F²) planner for spray-painting robot arms.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    scene_help = "a scene file, or the name of one in scenes/ (see `ff3d scenes`)"
+
+    p = sub.add_parser("plan", help="plan a scene's path; print the summary")
+    p.add_argument("scene", metavar="SCENE", help=scene_help)
+    p.add_argument("--out", metavar="PLAN.json", help="write the plan (docs/plan-format.md)")
+    p.add_argument("--csv", metavar="JOINTS.csv", help="write joints, spot, nozzle, Cx per step")
+    p.add_argument("--plot", metavar="FIGURE.png", help="write the paper's plots as a PNG")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--no-field", action="store_true", help="plan with the force fields off")
+    g.add_argument(
+        "--compare",
+        action="store_true",
+        help="also plan with the fields off: both summaries, overlaid (dashed) in the figure",
+    )
+    p.add_argument(
+        "--no-verify", action="store_true", help="skip the exact clearance check (verification)"
+    )
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("export-scene", help="write the scene's obstacles as one GLB")
+    p.add_argument("scene", metavar="SCENE", help=scene_help)
+    p.add_argument("out", metavar="OUT.glb")
+    p.set_defaults(func=cmd_export_scene)
+
+    p = sub.add_parser("scenes", help="list the scenes in scenes/")
+    p.set_defaults(func=cmd_scenes)
+
+    p = sub.add_parser("check", help="validate a scene file (and that its path can be planned)")
+    p.add_argument("scene", metavar="SCENE", help=scene_help)
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("app", help="the browser app (viser)")
+    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
+    p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
+    p.add_argument("--port", type=_port, default=8080, help="default: %(default)s")
+    p.set_defaults(func=cmd_app)
+
+    p = sub.add_parser("api", help="the REST API")
+    p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
+    p.add_argument("--port", type=_port, default=8000, help="default: %(default)s")
+    p.set_defaults(func=cmd_api)
+
+    p = sub.add_parser("serve", help="the browser app and the REST API together")
+    p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
+    p.add_argument("--api-port", type=_port, default=8000, help="default: %(default)s")
+    p.add_argument("--app-port", type=_port, default=8080, help="default: %(default)s")
+    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
+    p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("bench", help="time the planner on the scenes")
+    p.add_argument("--quick", action="store_true", help="a short run")
+    p.add_argument("--json", metavar="OUT.json", help="also write the results as JSON")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``ff3d`` command; returns the exit code (see the module docstring)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(list(argv) if argv is not None else None)
+    except SystemExit as e:  # argparse: --help (0) or a usage error (2)
+        return e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
+    try:
+        return int(args.func(args))
+    except CLIError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except _input_errors() as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,588 @@
+"""What a plan is written as: the plan JSON (``docs/plan-format.md``), a joints CSV, the
+paper's figures as one PNG, a terminal summary table, and the scene as one GLB.
+
+:func:`plan_to_dict` is the one place a :class:`~ff3d.planner.Trajectory` becomes JSON:
+``ff3d plan --out`` writes it and the REST API returns it unchanged. Everything in it is
+JSON-safe: nested lists of floats, ints, strings, bools and ``None`` (never NaN or inf).
+
+matplotlib is imported inside :func:`plan_figure` only, so ``import ff3d`` stays fast,
+and the figure is drawn on a :class:`matplotlib.figure.Figure` with the Agg canvas, not
+through pyplot, so it is safe to call from a server thread.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import textwrap
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+import numpy as np
+
+from ff3d.data import data_root, robot_urdf
+from ff3d.field import force_magnitude
+from ff3d.robot import load_robot
+from ff3d.scene import Scene, SceneGeometry
+from ff3d.stream import BRANCH_NAMES
+from ff3d.transforms import FloatArray
+
+if TYPE_CHECKING:
+    from ff3d.planner import Trajectory
+
+PLAN_FORMAT = "ff3d-plan/1"
+
+#: Every ``summary`` key of plan-format.md; missing ones are written as ``null``.
+SUMMARY_KEYS = (
+    "scene",
+    "fields",
+    "steps",
+    "planned_steps",
+    "completed",
+    "sim_time_s",
+    "compute_time_s",
+    "path_length_m",
+    "spot_travel_m",
+    "max_spot_path_error_m",
+    "spot_speed_min_mps",
+    "spot_speed_max_mps",
+    "nozzle_speed_max_mps",
+    "max_joint_speed_rad_s",
+    "min_cx",
+    "max_force",
+    "repulsive_steps",
+    "ik_failures",
+    "min_clearance_m",
+    "collisions",
+    "joint_limit_violations",
+    "joint_speed_violations",
+    "verify_time_s",
+)
+
+PathOrBuffer = str | os.PathLike[str] | IO[bytes]
+
+
+# ---------------------------------------------------------------------------------------
+# JSON
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars turned into lists and Python numbers, tuples
+    into lists and every non-finite float into ``None`` (recursively)."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        x = float(value)
+        return x if math.isfinite(x) else None
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, Path):
+        return value.as_posix()
+    raise TypeError(f"cannot write {type(value).__name__} as JSON: {value!r}")
+
+
+def _urdf_relative(scene: Scene) -> str:
+    p = robot_urdf(scene.robot.urdf)
+    try:
+        return p.relative_to(data_root()).as_posix()
+    except ValueError:  # pragma: no cover - robot_urdf stays inside robots/
+        return p.as_posix()
+
+
+def plan_summary(traj: Trajectory) -> dict[str, Any]:
+    """``traj.summary()`` with every key of plan-format.md present (``None`` where the
+    verification was not run), JSON-safe."""
+    summary = dict(traj.summary())
+    for key in SUMMARY_KEYS:
+        summary.setdefault(key, None)
+    return json_safe(summary)
+
+
+def plan_to_dict(traj: Trajectory) -> dict[str, Any]:
+    """The plan file ``ff3d-plan/1`` (docs/plan-format.md) as a JSON-safe dict.
+
+    Shapes (T steps, F protected links, N waypoints, M path vertices): ``time`` (T,),
+    ``joints`` (T, 6), ``spot``/``stream_dir``/``nozzle``/``moment`` (T, 3), ``cx`` and
+    ``min_obstacle`` (T, F), ``force``/``min_point`` (T, F, 3), ``branch`` (T,),
+    ``clearance_m`` (T,) or ``None``, ``path_waypoints`` (N, 3), ``path_polyline`` (M, 3).
+    Where a link had no obstacle (``min_obstacle`` -1) its ``cx`` and ``min_point`` are
+    ``None``.
+    """
+    scene = traj.scene
+    robot = load_robot(robot_urdf(scene.robot.urdf))
+    T, F = traj.n_steps, len(traj.field_names)
+    none_obstacle = np.asarray(traj.min_obstacle).reshape(T, F) < 0
+
+    cx: list[list[float | None]] = json_safe(np.asarray(traj.cx).reshape(T, F))
+    min_point: list[list[list[float] | None]] = json_safe(
+        np.asarray(traj.min_point).reshape(T, F, 3)
+    )
+    for k, f in zip(*np.nonzero(none_obstacle)):
+        cx[k][f] = None
+        min_point[k][f] = None
+
+    clearance = None
+    if traj.verification is not None:
+        clearance = json_safe(np.asarray(traj.verification.clearance, dtype=np.float64).reshape(T))
+
+    return {
+        "format": PLAN_FORMAT,
+        "scene": scene.name,
+        "robot_urdf": _urdf_relative(scene),
+        "base_pose": json_safe(np.asarray(scene.robot.T_world_base, dtype=np.float64)),
+        "tool_pose": json_safe(np.asarray(scene.robot.T_flange_nozzle, dtype=np.float64)),
+        "joint_names": list(robot.joint_names),
+        "field_names": list(traj.field_names),
+        "obstacle_names": list(traj.obstacle_names),
+        "dt_s": float(scene.planner.dt_s),
+        "stream_length_m": float(scene.stream.length_m),
+        "fields": bool(scene.planner.fields),
+        "path_waypoints": json_safe(traj.path.waypoints),
+        "path_polyline": json_safe(traj.path.points),
+        "time": json_safe(traj.time),
+        "joints": json_safe(np.asarray(traj.joints).reshape(T, 6)),
+        "spot": json_safe(np.asarray(traj.spot).reshape(T, 3)),
+        "stream_dir": json_safe(np.asarray(traj.stream_dir).reshape(T, 3)),
+        "nozzle": json_safe(np.asarray(traj.nozzle).reshape(T, 3)),
+        "cx": cx,
+        "force": json_safe(np.asarray(traj.force).reshape(T, F, 3)),
+        "min_point": min_point,
+        "min_obstacle": json_safe(np.asarray(traj.min_obstacle, dtype=np.int64).reshape(T, F)),
+        "moment": json_safe(np.asarray(traj.moment).reshape(T, 3)),
+        "branch": [BRANCH_NAMES[int(b)] for b in traj.branch],
+        "clearance_m": clearance,
+        "summary": plan_summary(traj),
+    }
+
+
+def write_plan_json(traj: Trajectory, path: str | os.PathLike[str]) -> None:
+    """Write :func:`plan_to_dict` to ``path`` (strict JSON: no NaN)."""
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(plan_to_dict(traj), fh, allow_nan=False, separators=(",", ":"))
+        fh.write("\n")
+
+
+# ---------------------------------------------------------------------------------------
+# CSV
+
+
+def joints_csv_header(field_names: Sequence[str]) -> list[str]:
+    """The CSV columns: ``time_s, j1..j6, spot_xyz, nozzle_xyz, dir_xyz, cx_<field>...``."""
+    return (
+        ["time_s"]
+        + [f"j{i}" for i in range(1, 7)]
+        + [f"{what}_{a}" for what in ("spot", "nozzle", "dir") for a in "xyz"]
+        + [f"cx_{name}" for name in field_names]
+    )
+
+
+def _cell(x: float) -> str:
+    return repr(float(x)) if math.isfinite(x) else ""
+
+
+def write_joints_csv(traj: Trajectory, path: str | os.PathLike[str]) -> None:
+    """One row per step (SI: s, rad, m); a link without an obstacle leaves its ``cx`` empty."""
+    T, F = traj.n_steps, len(traj.field_names)
+    cx = np.asarray(traj.cx, dtype=np.float64).reshape(T, F).copy()
+    cx[np.asarray(traj.min_obstacle).reshape(T, F) < 0] = np.nan
+    table = np.hstack(
+        [
+            np.asarray(traj.time).reshape(T, 1),
+            np.asarray(traj.joints).reshape(T, 6),
+            np.asarray(traj.spot).reshape(T, 3),
+            np.asarray(traj.nozzle).reshape(T, 3),
+            np.asarray(traj.stream_dir).reshape(T, 3),
+            cx,
+        ]
+    )
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(joints_csv_header(traj.field_names))
+        for row in table:
+            w.writerow([_cell(x) for x in row])
+
+
+# ---------------------------------------------------------------------------------------
+# terminal
+
+
+def _fmt(value: Any, unit: str = "") -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return f"{value}{' ' + unit if unit else ''}"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "-"
+        a = abs(value)
+        text = f"{value:.4f}" if a == 0 or 1e-3 <= a < 1e4 else f"{value:.3e}"
+        return f"{text}{' ' + unit if unit else ''}"
+    return str(value)
+
+
+def _time(t: Any) -> str:
+    return f"{t:.1f} s" if isinstance(t, (int, float)) and math.isfinite(t) else "-"
+
+
+#: (key, label, unit) rows of :func:`summary_table`.
+_ROWS = (
+    ("scene", "scene", ""),
+    ("fields", "force fields", ""),
+    ("completed", "completed", ""),
+    ("steps", "steps", ""),
+    ("planned_steps", "planned steps", ""),
+    ("sim_time_s", "simulated time", "s"),
+    ("compute_time_s", "compute time", "s"),
+    ("path_length_m", "path length", "m"),
+    ("spot_travel_m", "spot travel", "m"),
+    ("max_spot_path_error_m", "max spot path error", "m"),
+    ("spot_speed_min_mps", "spot speed min", "m/s"),
+    ("spot_speed_max_mps", "spot speed max", "m/s"),
+    ("nozzle_speed_max_mps", "nozzle speed max", "m/s"),
+    ("max_joint_speed_rad_s", "max joint speed", "rad/s"),
+    ("repulsive_steps", "repulsive steps", ""),
+    ("min_clearance_m", "min clearance", "m"),
+    ("verify_time_s", "verify time", "s"),
+)
+
+
+def _summary_rows(s: Mapping[str, Any]) -> list[tuple[str, str]]:
+    rows = [(label, _fmt(s.get(key), unit)) for key, label, unit in _ROWS]
+    for name, v in (s.get("min_cx") or {}).items():
+        rows.append((f"min Cx {name}", _fmt(v)))
+    for name, v in (s.get("max_force") or {}).items():
+        rows.append((f"max force {name}", _fmt(v)))
+    for key, label in (
+        ("collisions", "collisions"),
+        ("joint_limit_violations", "joint limit violations"),
+        ("joint_speed_violations", "joint speed violations"),
+        ("ik_failures", "IK failures"),
+    ):
+        v = s.get(key)
+        rows.append((label, "-" if v is None else str(len(v))))
+    return rows
+
+
+def _detail_lines(s: Mapping[str, Any]) -> list[str]:
+    out = []
+    for f in s.get("ik_failures") or []:
+        out.append(f"  IK failure: {f.get('message', f)}")
+    for c in s.get("collisions") or []:
+        out.append(
+            f"  collision: {c.get('body')} with {c.get('obstacle')}, steps {c.get('first_step')}"
+            f"-{c.get('last_step')} (t={_time(c.get('first_time_s'))} to "
+            f"{_time(c.get('last_time_s'))}), min distance {_fmt(c.get('min_distance_m'), 'm')}"
+        )
+    for v in s.get("joint_limit_violations") or []:
+        out.append(
+            f"  joint limit: {v.get('joint')}, steps {v.get('first_step')}-{v.get('last_step')},"
+            f" worst {_fmt(v.get('worst_rad'), 'rad')}"
+        )
+    for v in s.get("joint_speed_violations") or []:
+        out.append(
+            f"  joint speed: {v.get('joint')}, steps {v.get('first_step')}-{v.get('last_step')},"
+            f" max {_fmt(v.get('max_speed_rad_s'), 'rad/s')} (limit {_fmt(v.get('limit_rad_s'), 'rad/s')})"
+        )
+    return out
+
+
+def summary_table(
+    summary: Mapping[str, Any],
+    *,
+    compare: Mapping[str, Any] | None = None,
+    titles: tuple[str, str] = ("fields on", "fields off"),
+) -> str:
+    """A fixed-width text table of a plan summary (``Trajectory.summary()``), SI units.
+
+    With ``compare`` (a second summary, e.g. the fields-off plan) the two are side by side
+    under ``titles``. Collisions, violations and IK failures are listed below the table.
+    """
+    rows = _summary_rows(summary)
+    if compare is None:
+        w0 = max(len(r[0]) for r in rows)
+        w1 = max(len(r[1]) for r in rows)
+        lines = [f"{label:<{w0}}  {value:>{w1}}" for label, value in rows]
+        rule = "-" * (w0 + 2 + w1)
+        details = _detail_lines(summary)
+    else:
+        other = dict(_summary_rows(compare))
+        labels = [r[0] for r in rows] + [lb for lb in other if lb not in dict(rows)]
+        a, b = dict(rows), other
+        w0 = max(len(lb) for lb in labels)
+        w1 = max(len(titles[0]), *(len(a.get(lb, "")) for lb in labels))
+        w2 = max(len(titles[1]), *(len(b.get(lb, "")) for lb in labels))
+        lines = [f"{'':<{w0}}  {titles[0]:>{w1}}  {titles[1]:>{w2}}"]
+        lines += [f"{lb:<{w0}}  {a.get(lb, ''):>{w1}}  {b.get(lb, ''):>{w2}}" for lb in labels]
+        rule = "-" * (w0 + 4 + w1 + w2)
+        details = [f"[{titles[0]}]", *_detail_lines(summary)] if _detail_lines(summary) else []
+        if _detail_lines(compare):
+            details += [f"[{titles[1]}]", *_detail_lines(compare)]
+    return "\n".join([rule, *lines, rule, *details])
+
+
+# ---------------------------------------------------------------------------------------
+# the paper's figures
+
+
+def _waypoint_times(traj: Trajectory) -> FloatArray:
+    """Time (s) at which the spot reaches each waypoint, for those it reaches (the last
+    one may lie up to one step beyond the last step: the plan stops at the last full step)."""
+    cfg = traj.scene.planner
+    t = traj.path.s[traj.path.waypoint_vertex] / cfg.speed_mps
+    t_end = float(traj.time[-1]) if traj.n_steps else 0.0
+    return np.asarray(t[t <= t_end + cfg.dt_s + 1e-9], dtype=np.float64)
+
+
+def field_force_magnitude(traj: Trajectory) -> FloatArray:
+    """(T, F) force magnitudes (eq. 7). For a plan with the fields off, the forces the
+    fields *would* have exerted at its states (what the fields-off plan runs into)."""
+    if traj.scene.planner.fields:
+        return np.asarray(traj.force_magnitude)
+    fs = traj.scene.fields
+    mag = force_magnitude(
+        traj.cx,
+        np.array([f.kf for f in fs]),
+        np.array([f.kp for f in fs]),
+        traj.er,
+    )
+    return np.where(np.asarray(traj.min_obstacle) < 0, 0.0, mag)
+
+
+def _title(traj: Trajectory, compare: Trajectory | None) -> str:
+    s = traj.summary()
+    parts = [
+        f"{s['steps']} steps",
+        f"sim {s['sim_time_s']:.1f} s",
+        f"path {s['path_length_m']:.3f} m",
+        f"compute {s['compute_time_s']:.2f} s",
+        f"nozzle max {s['nozzle_speed_max_mps'] * 1e3:.0f} mm/s",
+    ]
+    if s.get("min_clearance_m") is not None:
+        parts.append(f"min clearance {s['min_clearance_m'] * 1e3:.1f} mm")
+    if s.get("collisions") is not None:
+        parts.append(f"{len(s['collisions'])} collisions")
+    if not s["completed"]:
+        parts.append(f"STOPPED at step {s['steps']} (IK)")
+    fields = "fields on" if traj.scene.planner.fields else "fields off"
+    title = f"{traj.scene.name} ({fields}): " + ", ".join(parts)
+    if compare is not None:
+        c = compare.summary()
+        more = [f"nozzle max {c['nozzle_speed_max_mps'] * 1e3:.0f} mm/s"]
+        if c.get("min_clearance_m") is not None:
+            more.append(f"min clearance {c['min_clearance_m'] * 1e3:.1f} mm")
+        if c.get("collisions") is not None:
+            more.append(f"{len(c['collisions'])} collisions")
+        if not c["completed"]:
+            more.append(f"STOPPED at step {c['steps']} (IK)")
+        title += "\ndashed: fields off: " + ", ".join(more)
+    return title
+
+
+def plan_figure(
+    traj: Trajectory, path_or_buffer: PathOrBuffer, *, compare: Trajectory | None = None
+) -> None:
+    """Write the paper's plots of a plan as one PNG.
+
+    Panels against time (s): joint angles in degrees (Figs 5, 7, 10), end-effector
+    (nozzle) speed (Figs 8, 11), the spot speed along the path, the force magnitude per
+    protected link and, when a plan was verified, the exact clearance. Waypoints are
+    marked by dotted lines numbered from 1 (the paper's points 1-4), an IK stop by a red
+    line.
+
+    Args:
+        traj: the plan.
+        path_or_buffer: a file name or a binary file object.
+        compare: a second plan (the fields-off one) drawn dashed on the same axes; its
+            force panel shows the forces the fields would have exerted on it.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    plans = [(traj, "-", "")]
+    if compare is not None:
+        off = " (fields off)" if not compare.scene.planner.fields else " (compare)"
+        plans.append((compare, "--", off))
+    verified = any(p.verification is not None for p, _, _ in plans)
+    n_rows = 5 if verified else 4
+    fig = Figure(figsize=(11, 2.3 * n_rows + 1.0), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
+
+    ax = axes[0]
+    for p, ls, suffix in plans:
+        deg = np.degrees(p.joints)
+        for j in range(deg.shape[1]):
+            ax.plot(
+                p.time, deg[:, j], ls, color=f"C{j}", lw=1.2, label=None if suffix else f"J{j + 1}"
+            )
+    handles, labels = ax.get_legend_handles_labels()
+    if compare is not None:
+        handles.append(Line2D([], [], color="k", ls="--", lw=1.2))
+        labels.append(plans[1][2].strip(" ()"))
+    ax.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize="small")
+    ax.set_ylabel("joint angle (deg)")
+
+    ax = axes[1]
+    for p, ls, suffix in plans:
+        ax.plot(p.time, p.nozzle_speed() * 1e3, ls, color="C0", lw=1.2, label="nozzle" + suffix)
+    ax.set_ylabel("nozzle speed (mm/s)")
+    ax.set_ylim(bottom=0.0)
+
+    ax = axes[2]
+    v_plan = traj.scene.planner.speed_mps * 1e3
+    top = 1.5 * v_plan
+    for p, ls, suffix in plans:
+        if p.n_steps > 1:
+            v = p.spot_speed() * 1e3
+            top = max(top, 1.1 * float(np.max(v)))
+            ax.plot(p.time[1:], v, ls, color="C2", lw=1.2, label="spot" + suffix)
+    ax.axhline(v_plan, color="0.4", lw=0.8, ls=":", label="planned")
+    ax.set_ylim(
+        min(0.0, *(float(np.min(p.spot_speed(), initial=0.0)) * 1e3 for p, _, _ in plans)), top
+    )
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.set_ylabel("spot speed (mm/s)")
+
+    ax = axes[3]
+    for p, ls, suffix in plans:
+        mag = field_force_magnitude(p)
+        tag = suffix if p.scene.planner.fields else suffix[:-1] + ", would act)"
+        for f, name in enumerate(p.field_names):
+            ax.plot(p.time, mag[:, f], ls, color=f"C{f}", lw=1.2, label=name + tag)
+    ax.set_ylabel("force |F| (eq. 7)")
+
+    if verified:
+        ax = axes[4]
+        lows, highs = [], []
+        for p, ls, suffix in plans:
+            if p.verification is not None:
+                mm = np.asarray(p.verification.clearance, dtype=np.float64) * 1e3
+                mm = np.where(np.isfinite(mm), mm, np.nan)  # nothing measured at that step
+                ax.plot(p.time, mm, ls, color="C3", lw=1.2, label="clearance" + suffix)
+                if np.isfinite(mm).any():
+                    lows.append(float(np.nanmin(mm)))
+                    highs.append(float(np.nanmax(mm)))
+        ax.axhline(0.0, color="k", lw=0.8)
+        if lows:
+            # a deep penetration would flatten everything else: keep the view near zero
+            # (at most 5x the largest clearance below it) and say where the minimum is
+            top = max(max(highs), 1.0)
+            floor = -5.0 * top
+            low = min(lows)
+            if low < floor:
+                ax.set_ylim(floor, 1.1 * top)
+                ax.text(
+                    0.01,
+                    0.05,
+                    f"off scale: min {low:.1f} mm",
+                    transform=ax.transAxes,
+                    fontsize="small",
+                    color="C3",
+                )
+        ax.set_ylabel("exact clearance (mm)")
+
+    for ax in axes:
+        for i, t in enumerate(_waypoint_times(traj)):
+            ax.axvline(t, color="0.6", lw=0.8, ls=":")
+            if ax is axes[0]:
+                ax.annotate(
+                    str(i + 1),
+                    (t, 0.0),
+                    xycoords=("data", "axes fraction"),
+                    xytext=(2, 3),
+                    textcoords="offset points",
+                    fontsize="small",
+                    color="0.3",
+                )
+        for p, _, _ in plans:
+            if p.ik_failure is not None:
+                ax.axvline(p.ik_failure.time_s, color="red", lw=1.0)
+        ax.grid(True, lw=0.3, alpha=0.6)
+        if ax is not axes[0]:
+            ax.legend(loc="upper right", fontsize="small", ncol=2)
+    axes[-1].set_xlabel("time (s)")
+    title = "\n".join(textwrap.fill(line, 140) for line in _title(traj, compare).split("\n"))
+    fig.suptitle(title, fontsize="medium")
+    target = (
+        os.fspath(path_or_buffer)
+        if isinstance(path_or_buffer, (str, os.PathLike))
+        else path_or_buffer
+    )
+    fig.savefig(target, format="png")
+
+
+def plan_figure_png(traj: Trajectory, *, compare: Trajectory | None = None) -> bytes:
+    """:func:`plan_figure` as PNG bytes (for the REST API)."""
+    buf = io.BytesIO()
+    plan_figure(traj, buf, compare=compare)
+    return buf.getvalue()
+
+
+# ---------------------------------------------------------------------------------------
+# the scene as GLB
+
+
+def scene_glb(scene: Scene, geometry: SceneGeometry | None = None) -> bytes:
+    """All obstacles in world coordinates (m, z up as in the scene) as GLB bytes: one node
+    and one mesh per obstacle, named after it, with its colour as the material."""
+    import trimesh
+
+    geometry = (
+        geometry if geometry is not None and geometry.scene is scene else SceneGeometry(scene)
+    )
+    out = trimesh.Scene()
+    for i, spec in enumerate(scene.obstacles):
+        mesh = geometry.world_mesh(i)
+        rgba = [float(c) for c in spec.color] + [1.0]
+        mesh.visual = trimesh.visual.TextureVisuals(
+            material=trimesh.visual.material.PBRMaterial(
+                name=spec.name,
+                baseColorFactor=rgba,
+                metallicFactor=0.0,
+                roughnessFactor=0.8,
+                doubleSided=True,
+            )
+        )
+        mesh.metadata["name"] = spec.name
+        out.add_geometry(mesh, node_name=spec.name, geom_name=spec.name)
+    return bytes(out.export(file_type="glb"))
+
+
+def write_scene_glb(scene: Scene, path: str | os.PathLike[str]) -> None:
+    """Write :func:`scene_glb` to ``path``."""
+    data = scene_glb(scene)
+    with open(path, "wb") as fh:
+        fh.write(data)
+
+
+__all__ = [
+    "PLAN_FORMAT",
+    "SUMMARY_KEYS",
+    "field_force_magnitude",
+    "joints_csv_header",
+    "json_safe",
+    "plan_figure",
+    "plan_figure_png",
+    "plan_summary",
+    "plan_to_dict",
+    "scene_glb",
+    "summary_table",
+    "write_joints_csv",
+    "write_plan_json",
+    "write_scene_glb",
+]
