@@ -149,31 +149,37 @@ def build_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
         pts.append(q)
     ref = np.asarray(spec.roll_reference)
 
-    def planned(point: FloatArray, override: tuple[float, ...] | None) -> FloatArray:
+    def direction(point: FloatArray, override: tuple[float, ...] | None) -> FloatArray:
         if override is not None:
-            return frame_from_direction(override, ref)
-        return frame_from_direction(-geometry.normal_at(surface, point), ref)
+            return np.asarray(override, dtype=np.float64)
+        return -geometry.normal_at(surface, point)
 
-    wp_R = [planned(p, w.direction) for p, w in zip(pts, spec.waypoints)]
+    wp_dir = [direction(p, w.direction) for p, w in zip(pts, spec.waypoints)]
     vertices: list[FloatArray] = [pts[0]]
-    rotations: list[FloatArray] = [wp_R[0]]
+    directions: list[FloatArray] = [wp_dir[0]]
     wp_vertex = [0]
     for k in range(len(pts) - 1):
         a, b = pts[k], pts[k + 1]
         if spec.follow_surface:
             n = max(1, math.ceil(np.linalg.norm(b - a) / spec.spacing_m))
             inner = [geometry.project_onto(surface, a + (b - a) * j / n) for j in range(1, n)]
-            # orientation: the surface normal at every vertex, corrected by the waypoints'
-            # overrides (slerped between the two ends)
-            Ra_n, Rb_n = planned(a, None), planned(b, None)
-            Ca, Cb = wp_R[k] @ Ra_n.T, wp_R[k + 1] @ Rb_n.T
+            # the surface normal at every vertex, turned by the waypoints' overrides
+            # (the rotation from normal to override, slerped between the two ends)
+            Ca = tf.rotation_between(direction(a, None), wp_dir[k])
+            Cb = tf.rotation_between(direction(b, None), wp_dir[k + 1])
             for j, p in enumerate(inner, start=1):
-                C = tf.slerp(Ca, Cb, j / n)
                 vertices.append(p)
-                rotations.append(C @ planned(p, None))
+                directions.append(tf.slerp(Ca, Cb, j / n) @ direction(p, None))
         vertices.append(b)
-        rotations.append(wp_R[k + 1])
+        directions.append(wp_dir[k + 1])
         wp_vertex.append(len(vertices) - 1)
+    # The roll about the stream: the reference at the start, then carried along the path
+    # (each vertex's x axis is the previous one made perpendicular to the new direction),
+    # so the planned frames turn smoothly; a fixed reference would flip by 90 degrees
+    # wherever the stream passes near it.
+    rotations = [frame_from_direction(directions[0], ref)]
+    for d in directions[1:]:
+        rotations.append(frame_from_direction(d, rotations[-1][:, 0]))
     P = np.array(vertices)
     seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
     if np.any(seg < 1e-9):

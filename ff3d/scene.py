@@ -155,11 +155,13 @@ def paper_fields() -> tuple[FieldConfig, ...]:
     """The paper's three protected links (section 4) on the Denso VS-6556 frames."""
     return (
         FieldConfig(name="stream", link="stream", kf=50.0, kp=1.01, er=0.025, transfer="direct"),
-        # forearm: wrist centre (p1, where the force acts) to elbow (J3)
+        # forearm: along its axis (link4 frame) from J4 to 50 mm beyond the wrist centre
+        # (p1, the wrist end where the force acts), so that D_min covers the forearm and
+        # the wrist housing; foci at the joint centres leave the housing outside D_min
         FieldConfig(
             name="forearm",
-            link="link3",
-            p1=(-0.090, 0.0, 0.295),
+            link="link4",
+            p1=(0.0, 0.0, 0.345),
             p2=(0.0, 0.0, 0.0),
             kf=20.0,
             kp=1.1,
