@@ -60,13 +60,15 @@ class PlanError(ValueError):
 
 @dataclass(frozen=True)
 class IKFailure:
-    """Why the plan stopped: the step, its time, the reason and the nearest waypoint."""
+    """Why the plan stopped: the step, its time, the reason, the path segment it was on
+    (waypoint indices) and the nearest waypoint."""
 
     step: int
     time_s: float
     reason: str
     message: str
     waypoint: int
+    segment: tuple[int, int]
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -75,6 +77,7 @@ class IKFailure:
             "reason": self.reason,
             "message": self.message,
             "waypoint": self.waypoint,
+            "segment": list(self.segment),
         }
 
 
@@ -451,13 +454,18 @@ def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan
 
 def _ik_failure(prep: PreparedPlan, step: int, error: IKError, s_k: float) -> IKFailure:
     dt = prep.scene.planner.dt_s
-    wp = prep.path.nearest_waypoint(s_k)
+    path = prep.path
+    wp = path.nearest_waypoint(s_k)
+    s_wp = path.s[path.waypoint_vertex]
+    i = int(np.clip(np.searchsorted(s_wp, s_k, side="right") - 1, 0, len(s_wp) - 2))
+    where = f"on path.waypoints[{i}] -> [{i + 1}], {s_k - s_wp[i]:.3f} m after [{i}]"
     return IKFailure(
         step=step,
         time_s=step * dt,
         reason=error.reason,
-        message=f"step {step} (t={step * dt:.1f} s, near path.waypoints[{wp}]): {error}",
+        message=f"step {step} (t={step * dt:.1f} s, {where}): {error}",
         waypoint=wp,
+        segment=(i, i + 1),
     )
 
 
