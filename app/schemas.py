@@ -1,0 +1,577 @@
+"""The REST API's JSON: request bodies, the plan (``docs/plan-format.md``, the same JSON
+``ff3d plan --out`` writes), batches, jobs and errors, as pydantic models.
+
+This is the app side's only JSON <-> array code: :func:`plan_json` turns a
+:class:`~ff3d.planner.Trajectory` into response bytes through
+:func:`ff3d.export.plan_to_dict` (the CLI's writer) and validates them against
+:class:`PlanResponse` on the way. SI units throughout: m, rad, s.
+
+Request models check types (finite numbers, known keys); ranges are checked by the
+engine's own scene validation, so a body and a scene file are held to the same rules.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    FiniteFloat,
+    WithJsonSchema,
+    field_validator,
+)
+
+PLAN_FORMAT = "ff3d-plan/1"
+
+#: How deeply an inline scene document may nest (a real one nests about 5 levels).
+MAX_DOCUMENT_DEPTH = 32
+
+Vec3 = tuple[float, float, float]
+Row4 = tuple[float, float, float, float]
+Matrix4 = tuple[Row4, Row4, Row4, Row4]
+Branch = Literal["spring", "repulsive", "sum"]
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class _Response(BaseModel):
+    # Keys beyond the contract are kept (not dropped), so the API never hides what the
+    # CLI writes; tests assert there are none.
+    model_config = ConfigDict(extra="allow")
+
+
+# ---------------------------------------------------------------------------------------
+# errors
+
+
+class ErrorItem(BaseModel):
+    """One problem: where (``loc``, e.g. ``["body", "scene", "planner", "dt"]``), what
+    (``msg``) and a machine-readable ``type``."""
+
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ErrorResponse(BaseModel):
+    """Every error the API returns (4xx and 5xx) has this shape."""
+
+    detail: list[ErrorItem]
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "example": {
+                "detail": [
+                    {
+                        "loc": ["body", "parameters", "planner", "dt"],
+                        "msg": "must be > 0, got -0.1",
+                        "type": "invalid_scene",
+                    }
+                ]
+            }
+        }
+    )
+
+
+def error_body(loc: list[str | int], msg: str, type: str) -> dict[str, Any]:
+    """The ``{"detail": [...]}`` body of one error."""
+    return {"detail": [{"loc": list(loc), "msg": msg, "type": type}]}
+
+
+# ---------------------------------------------------------------------------------------
+# requests
+
+_WAYPOINTS_SCHEMA: dict[str, Any] = {
+    "type": "array",
+    "description": (
+        "Replace the scene's path waypoints (world frame, m, on the path's work surface, "
+        "at least 2). Each is `[x, y, z]` or `{point: [x, y, z], direction: [dx, dy, dz]}` "
+        "(the planned stream direction there, nozzle towards spot)."
+    ),
+    "items": {
+        "anyOf": [
+            {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+            {
+                "type": "object",
+                "properties": {
+                    "point": {"type": "array", "items": {"type": "number"}},
+                    "direction": {"type": "array", "items": {"type": "number"}},
+                },
+                "required": ["point"],
+                "additionalProperties": False,
+            },
+        ]
+    },
+    "example": [[0.25, -0.35, 2.97], [0.25, 0.35, 2.97]],
+}
+
+_SCENE_SCHEMA: dict[str, Any] = {
+    "description": (
+        "The name of a scene in `scenes/` (see `GET /scenes`), or a whole scene document "
+        "(docs/scene-format.md; the JSON form of a scene file, e.g. from `GET /scenes/{name}`). "
+        "Inline meshes: `mesh: {data: <base64>, format: stl|glb|ply|obj}`; `mesh.file` "
+        "names a file inside `scenes/` only."
+    ),
+    "anyOf": [{"type": "string"}, {"type": "object"}],
+    "example": "case1_ceiling",
+}
+
+
+def _depth(value: Any) -> int:
+    """Nesting depth of a JSON value, without recursion."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        v, d = stack.pop()
+        deepest = max(deepest, d)
+        if d > MAX_DOCUMENT_DEPTH:
+            break
+        if isinstance(v, dict):
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, d + 1) for x in v)
+    return deepest
+
+
+class PlannerParams(_Request):
+    """Planner overrides (paper section 4); ranges as in scene files."""
+
+    speed: FiniteFloat | None = Field(None, description="spot speed along the path, m/s")
+    dt: FiniteFloat | None = Field(None, description="step, s")
+    km: FiniteFloat | None = Field(None, description="the stream's mass factor Km (eq. 18)")
+    ksp: FiniteFloat | None = Field(None, description="restoring spring Ksp (eq. 13)")
+    moment_mode: Literal["switch", "sum"] | None = Field(
+        None, description="eq. 14: `switch` (spring only without force) or `sum`"
+    )
+    fields: bool | None = Field(None, description="false plans with the force fields off")
+
+
+class StreamParams(_Request):
+    """Stream-link overrides."""
+
+    length: FiniteFloat | None = Field(None, description="nozzle to spot, m")
+    spot_margin: FiniteFloat | None = Field(
+        None, description="the stream's second focus stops this far short of the spot, m"
+    )
+
+
+class FieldParams(_Request):
+    """Overrides of one protected link's force field (eqs 1-8)."""
+
+    kf: FiniteFloat | None = Field(None, description="maximum repulsive force")
+    kp: FiniteFloat | None = Field(None, description="D_min ratio, > 1")
+    er: FiniteFloat | None = Field(None, description="D_max - D_min ratio Er")
+
+
+class Parameters(_Request):
+    """Parameter overrides applied onto the scene, then validated like a scene file."""
+
+    planner: PlannerParams | None = None
+    stream: StreamParams | None = None
+    fields: dict[str, FieldParams] | None = Field(
+        None, description="by protected-link name (`stream`, `forearm`, `upper_arm`, ...)"
+    )
+
+
+class PlanRequest(_Request):
+    """One plan: a scene, optional waypoint and parameter overrides, what to return."""
+
+    scene: Annotated[Any, WithJsonSchema(_SCENE_SCHEMA)]
+    waypoints: Annotated[list[Any] | None, WithJsonSchema(_WAYPOINTS_SCHEMA)] = None
+    parameters: Parameters | None = None
+    summary_only: bool = Field(
+        False, description="return only the summary, not the per-step arrays"
+    )
+    verify: bool = Field(
+        True,
+        description="run the exact clearance check (collisions, min clearance); false "
+        "leaves those summary keys null",
+    )
+
+    @field_validator("scene")
+    @classmethod
+    def _scene_name_or_document(cls, v: Any) -> Any:
+        if isinstance(v, str):
+            if not v:
+                raise ValueError("empty scene name")
+            return v
+        if isinstance(v, dict):
+            if _depth(v) > MAX_DOCUMENT_DEPTH:
+                raise ValueError(
+                    f"the scene document nests deeper than {MAX_DOCUMENT_DEPTH} levels"
+                )
+            return v
+        raise ValueError(
+            f"expected a scene name or a scene document (an object), got {type(v).__name__}"
+        )
+
+    @field_validator("waypoints")
+    @classmethod
+    def _shallow(cls, v: list[Any] | None) -> list[Any] | None:
+        if v is not None and _depth(v) > 4:  # list > {point} > [x, y, z] > number
+            raise ValueError("expected [x, y, z] points or {point, direction} objects")
+        return v
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"scene": "case1_ceiling", "summary_only": True},
+                {
+                    "scene": "case1_ceiling",
+                    "waypoints": [[0.25, -0.35, 2.97], [0.25, 0.35, 2.97], [0.45, 0.35, 2.97]],
+                    "parameters": {
+                        "planner": {"speed": 0.05, "dt": 0.05},
+                        "fields": {"stream": {"kf": 60.0}},
+                    },
+                },
+            ]
+        },
+    )
+
+
+class BatchRequest(_Request):
+    """Several plans at once (parameter sweeps): run in parallel, answered in order."""
+
+    # Each item is validated on its own (a bad item is a 422 item, not a 422 batch).
+    items: list[Annotated[Any, WithJsonSchema({"$ref": "#/components/schemas/PlanRequest"})]] = (
+        Field(min_length=1, description="the plans (`POST /plan` bodies), in order")
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# the plan (docs/plan-format.md)
+
+
+class IKFailureOut(_Response):
+    step: int
+    time_s: float
+    reason: str
+    message: str
+    waypoint: int
+
+
+class CollisionOut(_Response):
+    body: str
+    obstacle: str
+    first_step: int
+    last_step: int
+    first_time_s: float
+    last_time_s: float
+    min_distance_m: float
+
+
+class JointLimitViolationOut(_Response):
+    joint: str
+    first_step: int
+    last_step: int
+    worst_rad: float
+
+
+class JointSpeedViolationOut(_Response):
+    joint: str
+    first_step: int
+    last_step: int
+    max_speed_rad_s: float
+    limit_rad_s: float
+
+
+class PlanSummary(_Response):
+    """The numbers a user checks first. Verification keys are null when it did not run."""
+
+    scene: str
+    fields: bool
+    steps: int
+    planned_steps: int
+    completed: bool = Field(description="false: stopped early by an IK failure")
+    sim_time_s: float
+    compute_time_s: float
+    path_length_m: float
+    spot_travel_m: float
+    max_spot_path_error_m: float
+    spot_speed_min_mps: float
+    spot_speed_max_mps: float
+    nozzle_speed_max_mps: float
+    max_joint_speed_rad_s: float
+    min_cx: dict[str, float | None]
+    max_force: dict[str, float | None]
+    repulsive_steps: int
+    ik_failures: list[IKFailureOut]
+    min_clearance_m: float | None
+    collisions: list[CollisionOut] | None
+    joint_limit_violations: list[JointLimitViolationOut] | None
+    joint_speed_violations: list[JointSpeedViolationOut] | None
+    verify_time_s: float | None
+
+
+class PlanSummaryResponse(_Response):
+    """``summary_only: true``: the plan's identity and summary, no per-step arrays."""
+
+    format: Literal["ff3d-plan/1"]
+    scene: str
+    summary: PlanSummary
+
+
+class PlanResponse(_Response):
+    """The plan file ``ff3d-plan/1``: T steps, F protected links, rows are steps."""
+
+    format: Literal["ff3d-plan/1"]
+    scene: str
+    robot_urdf: str
+    base_pose: Matrix4 = Field(description="T_world_base")
+    tool_pose: Matrix4 = Field(description="T_flange_nozzle")
+    joint_names: list[str]
+    field_names: list[str]
+    obstacle_names: list[str]
+    dt_s: float
+    stream_length_m: float
+    fields: bool
+    path_waypoints: list[Vec3]
+    path_polyline: list[Vec3]
+    time: list[float] = Field(description="(T,) s")
+    joints: list[tuple[float, float, float, float, float, float]] = Field(description="(T, 6) rad")
+    spot: list[Vec3]
+    stream_dir: list[Vec3]
+    nozzle: list[Vec3]
+    cx: list[list[float | None]] = Field(description="(T, F), null without an obstacle")
+    force: list[list[Vec3]] = Field(description="(T, F, 3) eq. 8")
+    min_point: list[list[Vec3 | None]]
+    min_obstacle: list[list[int]] = Field(description="(T, F) index into obstacle_names, -1")
+    moment: list[Vec3]
+    branch: list[Branch]
+    clearance_m: list[float | None] | None
+    summary: PlanSummary
+
+
+class BatchItem(BaseModel):
+    """One plan of a batch: its result, or its error as a single ``POST /plan`` would give
+    it (``status_code`` and ``error.detail``), or ``cancelled``."""
+
+    index: int
+    state: Literal["ok", "error", "cancelled"]
+    status_code: int | None
+    result: PlanResponse | PlanSummaryResponse | None = None
+    error: ErrorResponse | None = None
+
+
+class BatchResponse(BaseModel):
+    total: int
+    succeeded: int
+    failed: int
+    cancelled: int
+    items: list[BatchItem] = Field(description="in request order")
+
+
+JobState = Literal["queued", "running", "done", "cancelled"]
+
+
+class JobStatus(BaseModel):
+    id: str
+    status: JobState
+    total: int
+    done: int = Field(description="items finished (ok or error)")
+    succeeded: int
+    failed: int
+    cancelled: int
+    progress: float = Field(description="done / total, 0..1")
+    created_at: float = Field(description="Unix time, s")
+    started_at: float | None
+    finished_at: float | None
+    elapsed_s: float | None
+
+
+# ---------------------------------------------------------------------------------------
+# data
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    workers: int
+    pool_ready: bool
+    verify_available: bool
+    limits: dict[str, int]
+
+
+class RobotInfo(BaseModel):
+    name: str
+    urdf: str = Field(description="relative to the data folder")
+    joint_names: list[str]
+    link_names: list[str]
+    joint_limits_rad: list[tuple[float, float]]
+    velocity_limits_rad_s: list[float | None]
+
+
+class RobotList(BaseModel):
+    robots: list[RobotInfo]
+
+
+class SceneInfo(BaseModel):
+    name: str
+    description: str
+    obstacles: list[str]
+    work_surfaces: list[str]
+    waypoints: int
+    error: str | None = Field(None, description="set when the scene file is invalid")
+
+
+class SceneList(BaseModel):
+    scenes: list[SceneInfo]
+
+
+# ---------------------------------------------------------------------------------------
+# trajectory -> JSON
+
+
+def plan_dict(traj: Any, *, summary_only: bool = False) -> dict[str, Any]:
+    """The plan JSON of a :class:`~ff3d.planner.Trajectory` as a dict (the CLI's writer)."""
+    from ff3d.export import plan_summary, plan_to_dict
+
+    if summary_only:
+        return {"format": PLAN_FORMAT, "scene": traj.scene.name, "summary": plan_summary(traj)}
+    return plan_to_dict(traj)
+
+
+def plan_json(traj: Any, *, summary_only: bool = False) -> bytes:
+    """:func:`plan_dict` validated against :class:`PlanResponse` (or
+    :class:`PlanSummaryResponse`), as compact JSON bytes (no NaN: non-finite is null)."""
+    model = PlanSummaryResponse if summary_only else PlanResponse
+    return (
+        model.model_validate(plan_dict(traj, summary_only=summary_only))
+        .model_dump_json(exclude_unset=False)
+        .encode()
+    )
+
+
+def batch_json(results: Sequence[tuple[int, bytes] | None]) -> bytes:
+    """A :class:`BatchResponse` from per-item ``(status_code, body)`` results (``None``:
+    cancelled), in order. The bodies are already-validated JSON and are embedded as is."""
+    parts, ok, failed = [], 0, 0
+    for i, r in enumerate(results):
+        if r is None:
+            parts.append(b'{"index":%d,"state":"cancelled","status_code":null}' % i)
+        elif r[0] == 200:
+            ok += 1
+            parts.append(b'{"index":%d,"state":"ok","status_code":200,"result":%s}' % (i, r[1]))
+        else:
+            failed += 1
+            parts.append(
+                b'{"index":%d,"state":"error","status_code":%d,"error":%s}' % (i, r[0], r[1])
+            )
+    head = b'{"total":%d,"succeeded":%d,"failed":%d,"cancelled":%d,"items":[' % (
+        len(results),
+        ok,
+        failed,
+        len(results) - ok - failed,
+    )
+    return head + b",".join(parts) + b"]}"
+
+
+# ---------------------------------------------------------------------------------------
+# examples for the OpenAPI page (the tests validate each against its model)
+
+_I4 = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+
+EXAMPLE_SUMMARY: dict[str, Any] = {
+    "scene": "case1_ceiling",
+    "fields": True,
+    "steps": 2,
+    "planned_steps": 2,
+    "completed": True,
+    "sim_time_s": 0.1,
+    "compute_time_s": 0.004,
+    "path_length_m": 0.003,
+    "spot_travel_m": 0.003,
+    "max_spot_path_error_m": 0.0,
+    "spot_speed_min_mps": 0.03,
+    "spot_speed_max_mps": 0.03,
+    "nozzle_speed_max_mps": 0.03,
+    "max_joint_speed_rad_s": 0.012,
+    "min_cx": {"stream": 1.8},
+    "max_force": {"stream": 0.0},
+    "repulsive_steps": 0,
+    "ik_failures": [],
+    "min_clearance_m": 0.21,
+    "collisions": [],
+    "joint_limit_violations": [],
+    "joint_speed_violations": [],
+    "verify_time_s": 0.002,
+}
+
+EXAMPLE_PLAN: dict[str, Any] = {
+    "format": PLAN_FORMAT,
+    "scene": "case1_ceiling",
+    "robot_urdf": "robots/denso_vs6556/denso_vs6556.urdf",
+    "base_pose": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 2.0], _I4[3]],
+    "tool_pose": _I4,
+    "joint_names": [f"joint_{i}" for i in range(1, 7)],
+    "field_names": ["stream"],
+    "obstacle_names": ["ceiling"],
+    "dt_s": 0.1,
+    "stream_length_m": 0.3,
+    "fields": True,
+    "path_waypoints": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
+    "path_polyline": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
+    "time": [0.0, 0.1],
+    "joints": [[-0.95, 0.31, 1.2, 0.0, -1.5, 0.62], [-0.949, 0.31, 1.2, 0.0, -1.5, 0.621]],
+    "spot": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
+    "stream_dir": [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
+    "nozzle": [[0.25, -0.35, 2.67], [0.25, -0.347, 2.67]],
+    "cx": [[1.8], [1.8]],
+    "force": [[[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]]],
+    "min_point": [[[0.25, -0.35, 2.97]], [[0.25, -0.347, 2.97]]],
+    "min_obstacle": [[0], [0]],
+    "moment": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+    "branch": ["spring", "spring"],
+    "clearance_m": [0.21, 0.21],
+    "summary": EXAMPLE_SUMMARY,
+}
+
+EXAMPLE_SUMMARY_RESPONSE: dict[str, Any] = {
+    "format": PLAN_FORMAT,
+    "scene": "case1_ceiling",
+    "summary": EXAMPLE_SUMMARY,
+}
+
+EXAMPLE_BATCH_RESPONSE: dict[str, Any] = {
+    "total": 2,
+    "succeeded": 1,
+    "failed": 1,
+    "cancelled": 0,
+    "items": [
+        {"index": 0, "state": "ok", "status_code": 200, "result": EXAMPLE_SUMMARY_RESPONSE},
+        {
+            "index": 1,
+            "state": "error",
+            "status_code": 422,
+            "error": {
+                "detail": [
+                    {
+                        "loc": ["body", "parameters", "planner", "dt"],
+                        "msg": "must be > 0, got -0.1",
+                        "type": "invalid_scene",
+                    }
+                ]
+            },
+        },
+    ],
+}
+
+EXAMPLE_JOB: dict[str, Any] = {
+    "id": "3f2b6c1e9a4d4b0e8f7a6c5d4e3b2a19",
+    "status": "running",
+    "total": 32,
+    "done": 12,
+    "succeeded": 12,
+    "failed": 0,
+    "cancelled": 0,
+    "progress": 0.375,
+    "created_at": 1767225600.0,
+    "started_at": 1767225600.01,
+    "finished_at": None,
+    "elapsed_s": 0.42,
+}
