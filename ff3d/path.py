@@ -167,9 +167,10 @@ def build_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
             # (the rotation from normal to override, slerped between the two ends)
             Ca = tf.rotation_between(direction(a, None), wp_dir[k])
             Cb = tf.rotation_between(direction(b, None), wp_dir[k + 1])
-            for j, p in enumerate(inner, start=1):
+            Cs = tf.slerp(Ca, Cb, np.arange(1, n) / n)  # one batched slerp per segment
+            for C, p in zip(Cs, inner):
                 vertices.append(p)
-                directions.append(tf.slerp(Ca, Cb, j / n) @ direction(p, None))
+                directions.append(C @ direction(p, None))
         vertices.append(b)
         directions.append(wp_dir[k + 1])
         wp_vertex.append(len(vertices) - 1)
