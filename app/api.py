@@ -821,8 +821,22 @@ def _scene_doc(name: str) -> dict[str, Any]:
         raise ApiError(422, ["path", "name"], str(e), "invalid_scene") from None
 
 
-def run_api(host: str = DEFAULT_HOST, port: int = 8000) -> None:
-    """Serve the API with uvicorn until interrupted (``ff3d api``)."""
+def run_api(
+    host: str = DEFAULT_HOST, port: int = 8000, settings: ApiSettings | None = None
+) -> None:
+    """Serve the API with uvicorn until SIGINT or SIGTERM (``ff3d api``); blocking.
+
+    Args:
+        host: the interface to bind (loopback by default).
+        port: the port; OpenAPI at ``/docs``.
+        settings: limits and workers (default: from the environment, ``FF3D_API_*``).
+    """
     import uvicorn
 
-    uvicorn.run(create_api(), host=host, port=port, log_level="info")
+    from app.serve import stopped_by_signals
+
+    server = uvicorn.Server(
+        uvicorn.Config(create_api(settings), host=host, port=port, log_level="info")
+    )
+    with stopped_by_signals():
+        server.run()
