@@ -1,0 +1,410 @@
+"""Scene edits the app makes: pure functions from a :class:`~ff3d.scene.Scene` to a new
+one (the session applies them atomically), and the geometric queries behind them (ray
+picking, projection onto a work surface).
+
+Every function raises :class:`~ff3d.scene.SceneError` with a message for the user when
+an edit does not make sense (a waypoint on a surface the path is not on, deleting the
+surface the path is painted on...). Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from ff3d import transforms as tf
+from ff3d.scene import (
+    MESH_FORMATS,
+    ObstacleSpec,
+    PathSpec,
+    Scene,
+    SceneError,
+    SceneGeometry,
+    Waypoint,
+    obstacle_mesh,
+)
+from ff3d.transforms import FloatArray
+
+#: A click within this distance (m) of a waypoint marker's centre selects the waypoint.
+WAYPOINT_PICK_RADIUS_M = 0.02
+#: Default primitive sizes for "add box / cylinder / sphere" (m).
+DEFAULT_BOX_M = (0.2, 0.2, 0.2)
+DEFAULT_CYLINDER_M = (0.08, 0.6)  # radius, length
+DEFAULT_SPHERE_M = (0.1,)
+OBSTACLE_COLOR = (0.78, 0.55, 0.35)
+#: Mesh uploads larger than this are refused (bytes).
+MAX_MESH_BYTES = 50 * 1024 * 1024
+
+
+# ---------------------------------------------------------------------------------------
+# geometry queries
+
+
+class GeometryCache:
+    """The :class:`SceneGeometry` of the newest scene asked for (thread-safe): building
+    one is cheap (meshes are cached by geometry) but not free, and a drag asks often."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._scene: Scene | None = None
+        self._geometry: SceneGeometry | None = None
+
+    def get(self, scene: Scene) -> SceneGeometry:
+        with self._lock:
+            if self._scene is not scene or self._geometry is None:
+                self._geometry = SceneGeometry(scene)
+                self._scene = scene
+            return self._geometry
+
+
+@dataclass(frozen=True)
+class Hit:
+    """Where a ray met the scene: the obstacle, the world point and the ray distance."""
+
+    obstacle: str
+    point: FloatArray
+    distance: float
+    work_surface: bool
+
+
+def pick(scene: Scene, origin: FloatArray, direction: FloatArray) -> Hit | None:
+    """The first obstacle surface a ray meets (embree through trimesh), or None.
+
+    The ray is moved into each obstacle's own frame, so the cached local mesh (and its
+    ray accelerator) is reused however the obstacle was moved.
+    """
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    d = np.asarray(direction, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(d))
+    if not math.isfinite(n) or n < 1e-12 or not np.all(np.isfinite(o)):
+        return None
+    d = d / n
+    best: Hit | None = None
+    for i, spec in enumerate(scene.obstacles):
+        mesh, _ = obstacle_mesh(spec, scene.base_dir, f"obstacles[{i}]")
+        T_obs_world = tf.invert(spec.T_world_obstacle)
+        o_l = T_obs_world[:3, :3] @ o + T_obs_world[:3, 3]
+        d_l = T_obs_world[:3, :3] @ d
+        locs, _, _ = mesh.ray.intersects_location([o_l], [d_l], multiple_hits=True)
+        if len(locs) == 0:
+            continue
+        dist = (locs - o_l) @ d_l
+        ahead = dist > 1e-9
+        if not np.any(ahead):
+            continue
+        j = int(np.argmin(np.where(ahead, dist, np.inf)))
+        if best is None or dist[j] < best.distance:
+            p = spec.T_world_obstacle[:3, :3] @ locs[j] + spec.T_world_obstacle[:3, 3]
+            best = Hit(spec.name, p, float(dist[j]), spec.work_surface)
+    return best
+
+
+def pick_waypoint(
+    scene: Scene, origin: FloatArray, direction: FloatArray, radius: float = WAYPOINT_PICK_RADIUS_M
+) -> int | None:
+    """The waypoint whose marker (a sphere of ``radius``) the ray passes through first."""
+    if scene.path is None or not scene.path.waypoints:
+        return None
+    o = np.asarray(origin, dtype=np.float64)
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    P = np.array([w.point for w in scene.path.waypoints])
+    t = (P - o) @ d
+    miss = np.linalg.norm(P - (o + t[:, None] * d), axis=1)
+    ok = (t > 0) & (miss <= radius)
+    if not np.any(ok):
+        return None
+    return int(np.argmin(np.where(ok, t, np.inf)))
+
+
+def project_to_surface(
+    geometry: SceneGeometry, surface: str, point: FloatArray
+) -> tuple[FloatArray, float]:
+    """The closest point of the work surface to ``point`` and the distance moved (m)."""
+    q, d = geometry.closest_on(surface, np.asarray(point, dtype=np.float64))
+    return np.asarray(q, dtype=np.float64), float(d)
+
+
+# ---------------------------------------------------------------------------------------
+# path edits
+
+
+def _path(scene: Scene, surface: str | None = None) -> PathSpec:
+    if scene.path is not None:
+        return scene.path
+    if surface is None:
+        raise SceneError("path", "the scene has no path; click a work surface to start one")
+    return PathSpec(surface=surface, waypoints=())
+
+
+def _with_points(scene: Scene, path: PathSpec, waypoints: list[Waypoint]) -> Scene:
+    return scene.replace(path=dataclasses.replace(path, waypoints=tuple(waypoints)))
+
+
+def _check_distinct(waypoints: list[Waypoint], index: int) -> None:
+    p = np.array(waypoints[index].point)
+    for j in (index - 1, index + 1):
+        if 0 <= j < len(waypoints) and np.linalg.norm(p - np.array(waypoints[j].point)) < 1e-4:
+            raise SceneError(
+                f"path.waypoints[{index}]",
+                f"is within 0.1 mm of waypoint {j + 1}; place it farther away",
+            )
+
+
+def add_waypoint(scene: Scene, surface: str, point: FloatArray, after: int | None = None) -> Scene:
+    """A waypoint on ``surface`` at ``point``, appended (or inserted after ``after``).
+
+    A path that has no waypoints yet moves to the clicked surface; one that has some
+    stays on its surface and refuses points on another.
+    """
+    if not obstacle_spec(scene, surface).work_surface:
+        raise SceneError("path.surface", f"{surface!r} is not a work surface")
+    path = _path(scene, surface)
+    wps = list(path.waypoints)
+    if path.surface != surface:
+        if wps:
+            raise SceneError(
+                "path.surface",
+                f"the path is on {path.surface!r}; clear it to start a path on {surface!r}",
+            )
+        path = dataclasses.replace(path, surface=surface)
+    i = len(wps) if after is None else max(0, min(after + 1, len(wps)))
+    wps.insert(i, Waypoint(point=tuple(float(x) for x in point)))
+    _check_distinct(wps, i)
+    return _with_points(scene, path, wps)
+
+
+def insert_waypoint(scene: Scene, geometry: SceneGeometry, after: int) -> Scene:
+    """A waypoint halfway between ``after`` and the next one (projected onto the
+    surface); after the last one, the last segment is extended by half its length."""
+    path = _path(scene)
+    wps = list(path.waypoints)
+    if not 0 <= after < len(wps):
+        raise SceneError("path.waypoints", f"no waypoint {after + 1} (the path has {len(wps)})")
+    if len(wps) < 2:
+        raise SceneError("path.waypoints", "add a second waypoint by clicking the work surface")
+    a = np.array(wps[after].point)
+    if after + 1 < len(wps):
+        p = 0.5 * (a + np.array(wps[after + 1].point))
+    else:
+        p = a + 0.5 * (a - np.array(wps[after - 1].point))
+    q, _ = project_to_surface(geometry, path.surface, p)
+    wps.insert(after + 1, Waypoint(point=tuple(map(float, q))))
+    _check_distinct(wps, after + 1)
+    return _with_points(scene, path, wps)
+
+
+def move_waypoint(scene: Scene, geometry: SceneGeometry, index: int, point: FloatArray) -> Scene:
+    """Waypoint ``index`` moved to the surface point nearest ``point`` (it stays on the
+    surface whatever the gizmo did)."""
+    path = _path(scene)
+    wps = list(path.waypoints)
+    if not 0 <= index < len(wps):
+        raise SceneError("path.waypoints", f"no waypoint {index + 1} (the path has {len(wps)})")
+    q, _ = project_to_surface(geometry, path.surface, point)
+    if np.allclose(q, wps[index].point, rtol=0.0, atol=1e-12):
+        return scene
+    wps[index] = dataclasses.replace(wps[index], point=tuple(map(float, q)))
+    _check_distinct(wps, index)
+    return _with_points(scene, path, wps)
+
+
+def delete_waypoint(scene: Scene, index: int) -> Scene:
+    path = _path(scene)
+    wps = list(path.waypoints)
+    if not 0 <= index < len(wps):
+        raise SceneError("path.waypoints", f"no waypoint {index + 1} (the path has {len(wps)})")
+    del wps[index]
+    for j in range(max(index - 1, 0), min(index + 1, len(wps))):
+        if j + 1 < len(wps) and np.allclose(wps[j].point, wps[j + 1].point, atol=1e-4):
+            raise SceneError(
+                "path.waypoints",
+                f"deleting waypoint {index + 1} would leave two waypoints at the same place",
+            )
+    return _with_points(scene, path, wps)
+
+
+def clear_path(scene: Scene) -> Scene:
+    if scene.path is None or not scene.path.waypoints:
+        return scene
+    return _with_points(scene, scene.path, [])
+
+
+# ---------------------------------------------------------------------------------------
+# obstacle edits
+
+
+def obstacle_spec(scene: Scene, name: str) -> ObstacleSpec:
+    """The obstacle called ``name``; a :class:`SceneError` naming the others if none."""
+    for o in scene.obstacles:
+        if o.name == name:
+            return o
+    names = ", ".join(o.name for o in scene.obstacles) or "none"
+    raise SceneError("obstacles", f"no obstacle {name!r}; obstacles: {names}")
+
+
+def move_obstacle(scene: Scene, name: str, T_world_obstacle: FloatArray) -> Scene:
+    """The obstacle at a new pose; the path's waypoints ride along with their work
+    surface (so dragging the ceiling keeps the path painted on it)."""
+    T_new = np.asarray(T_world_obstacle, dtype=np.float64)
+    if T_new.shape != (4, 4) or not np.all(np.isfinite(T_new)) or not tf.is_rotation(T_new[:3, :3]):
+        raise SceneError(f"obstacle {name!r}", "the pose is not a rigid transform")
+    old = obstacle_spec(scene, name)
+    if np.allclose(T_new, old.T_world_obstacle, rtol=0.0, atol=1e-12):
+        return scene  # the gizmo reports the same pose at a drag's start and end
+    out = scene.with_obstacle_pose(name, T_new)
+    if scene.path is not None and scene.path.surface == name and scene.path.waypoints:
+        T_rel = T_new @ tf.invert(old.T_world_obstacle)
+        wps = []
+        for w in scene.path.waypoints:
+            p = T_rel[:3, :3] @ np.array(w.point) + T_rel[:3, 3]
+            d = None if w.direction is None else tuple(map(float, T_rel[:3, :3] @ w.direction))
+            wps.append(Waypoint(point=tuple(map(float, p)), direction=d))
+        out = _with_points(out, scene.path, wps)
+    return out
+
+
+def unique_name(scene: Scene, base: str) -> str:
+    base = re.sub(r"[^A-Za-z0-9_-]+", "_", base).strip("_") or "obstacle"
+    taken = {o.name for o in scene.obstacles} | {"stream"}
+    if base not in taken:
+        return base
+    i = 2
+    while f"{base}{i}" in taken:
+        i += 1
+    return f"{base}{i}"
+
+
+def default_drop_pose(scene: Scene) -> FloatArray:
+    """Where a new obstacle appears: beside the path, between the robot and the surface
+    (or in front of the robot without a path)."""
+    base = scene.robot.T_world_base[:3, 3]
+    if scene.path is None or not scene.path.waypoints:
+        return tf.make_pose(np.eye(3), base + np.array([0.6, 0.0, 0.6]))
+    c = np.mean([w.point for w in scene.path.waypoints], axis=0)
+    v = c - base
+    v = v / (np.linalg.norm(v) or 1.0)
+    h = np.array([v[0], v[1], 0.0])
+    h = h / np.linalg.norm(h) if np.linalg.norm(h) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    return tf.make_pose(np.eye(3), c - 0.25 * v + 0.6 * h)
+
+
+def add_primitive(scene: Scene, shape: str, T_world_obstacle: FloatArray | None = None) -> Scene:
+    """A new box, cylinder or sphere with a default size (m)."""
+    sizes = {"box": DEFAULT_BOX_M, "cylinder": DEFAULT_CYLINDER_M, "sphere": DEFAULT_SPHERE_M}
+    if shape not in sizes:
+        raise SceneError("obstacles", f"unknown shape {shape!r}; use box, cylinder or sphere")
+    spec = ObstacleSpec(
+        name=unique_name(scene, shape),
+        shape=shape,
+        size=tuple(sizes[shape]),
+        T_world_obstacle=default_drop_pose(scene) if T_world_obstacle is None else T_world_obstacle,
+        color=OBSTACLE_COLOR,
+        sections=48,
+    )
+    return scene.replace(obstacles=(*scene.obstacles, spec))
+
+
+def add_mesh(
+    scene: Scene,
+    filename: str,
+    data: bytes,
+    scale: float = 1.0,
+    T_world_obstacle: FloatArray | None = None,
+) -> Scene:
+    """A new obstacle from uploaded mesh bytes (STL, OBJ, PLY, GLB, OFF).
+
+    Raises:
+        SceneError: for an unknown format, an empty or oversized file, or one trimesh
+            cannot read (the message says which).
+    """
+    stem, _, ext = filename.rpartition(".")
+    ext = ext.lower()
+    if not stem or ext not in MESH_FORMATS:
+        raise SceneError(
+            "mesh",
+            f"{filename!r}: unsupported mesh format; use one of {', '.join('.' + f for f in MESH_FORMATS)}",
+        )
+    if not data:
+        raise SceneError("mesh", f"{filename!r} is empty")
+    if len(data) > MAX_MESH_BYTES:
+        raise SceneError(
+            "mesh",
+            f"{filename!r} is {len(data) / 1e6:.1f} MB; the limit is {MAX_MESH_BYTES / 1e6:.0f} MB",
+        )
+    if not (math.isfinite(scale) and scale > 0):
+        raise SceneError("mesh", f"scale must be > 0, got {scale}")
+    spec = ObstacleSpec(
+        name=unique_name(scene, stem.rsplit("/", 1)[-1]),
+        shape="mesh",
+        mesh_data=bytes(data),
+        mesh_format=ext,
+        mesh_scale=float(scale),
+        T_world_obstacle=default_drop_pose(scene) if T_world_obstacle is None else T_world_obstacle,
+        color=OBSTACLE_COLOR,
+    )
+    mesh, _ = obstacle_mesh(spec, None, f"{filename!r}")  # reads it now: errors here
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise SceneError("mesh", f"{filename!r} has non-finite vertex coordinates")
+    return scene.replace(obstacles=(*scene.obstacles, spec))
+
+
+def delete_obstacle(scene: Scene, name: str) -> Scene:
+    obstacle_spec(scene, name)
+    if scene.path is not None and scene.path.surface == name:
+        if scene.path.waypoints:
+            raise SceneError(
+                f"obstacle {name!r}",
+                "the path is painted on it: clear the path first, then delete it",
+            )
+        return scene.replace(
+            obstacles=tuple(o for o in scene.obstacles if o.name != name), path=None
+        )
+    return scene.replace(obstacles=tuple(o for o in scene.obstacles if o.name != name))
+
+
+def local_mesh(scene: Scene, name: str) -> trimesh.Trimesh:
+    """The obstacle's mesh in its own frame (cached by geometry)."""
+    i = [o.name for o in scene.obstacles].index(name)
+    mesh, _ = obstacle_mesh(scene.obstacles[i], scene.base_dir, f"obstacles[{i}]")
+    return mesh
+
+
+# ---------------------------------------------------------------------------------------
+# parameters
+
+PLANNER_KEYS = ("speed_mps", "dt_s", "km", "ksp", "fields", "moment_mode")
+FIELD_KEYS = ("kf", "kp", "er")
+
+
+def set_planner(scene: Scene, **values: object) -> Scene:
+    """Planner parameters (``speed_mps``, ``dt_s``, ``km``, ``ksp``, ``fields``...)."""
+    bad = set(values) - set(PLANNER_KEYS)
+    if bad:
+        raise SceneError("planner", f"unknown parameter {', '.join(sorted(bad))}")
+    return scene.replace(planner=dataclasses.replace(scene.planner, **values))  # type: ignore[arg-type]
+
+
+def set_field(scene: Scene, name: str, **values: float) -> Scene:
+    """One protected link's Kf, Kp or Er."""
+    bad = set(values) - set(FIELD_KEYS)
+    if bad:
+        raise SceneError("fields", f"unknown parameter {', '.join(sorted(bad))}")
+    names = [f.name for f in scene.fields]
+    if name not in names:
+        raise SceneError("fields", f"no protected link {name!r}; links: {', '.join(names)}")
+    fields = tuple(
+        dataclasses.replace(f, **values) if f.name == name else f  # type: ignore[arg-type]
+        for f in scene.fields
+    )
+    return scene.replace(fields=fields)
+
+
+def set_stream_length(scene: Scene, length_m: float) -> Scene:
+    return scene.replace(stream=dataclasses.replace(scene.stream, length_m=float(length_m)))

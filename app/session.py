@@ -1,0 +1,468 @@
+"""The shared state of the browser app and the planning workers behind it.
+
+One :class:`Session` holds the scene every browser tab edits (see ``app/viewer.py`` for
+why it is shared). Edits are short and thread-safe: each replaces the frozen
+:class:`~ff3d.scene.Scene` under a lock, pushes the previous one on the undo stack and
+bumps a generation counter. Nothing is planned in the caller's thread.
+
+Two worker threads do the work, each on the newest input only:
+
+- the **planner** takes the newest generation, plans it (:func:`ff3d.planner.plan`,
+  reusing cached obstacle BVHs, so a dragged obstacle rebuilds nothing), and publishes
+  the result unless a newer edit arrived meanwhile (a stale result is dropped, never
+  drawn);
+- the **checker** then plans the same scene with the fields off (what the fields avoid)
+  and runs the exact verification (:func:`ff3d.verify.verify`, when installed), and
+  publishes each as it finishes, again only while its generation is the newest.
+
+Listeners get ``(result, what)`` with ``what`` one of ``"plan"``, ``"compare"``,
+``"verify"``; they run on the worker threads and must draw quickly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+import time
+import traceback
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from ff3d.data import DataPathError
+from ff3d.planner import PlanError, PreparedPlan, Trajectory, plan, prepare
+from ff3d.scene import Scene, SceneError, scene_from_dict, scene_to_dict
+
+log = logging.getLogger(__name__)
+
+#: Undo history kept per session (edits; a drag counts once).
+MAX_UNDO = 200
+
+#: Errors that are the user's input, reported as they are (anything else is a bug:
+#: reported as "internal error" in the browser, with the traceback on the server).
+INPUT_ERRORS: tuple[type[BaseException], ...] = (SceneError, PlanError, DataPathError, ValueError)
+
+VerifyState = Literal["off", "pending", "done", "unavailable", "failed"]
+Listener = Callable[["PlanResult", str], None]
+SceneListener = Callable[[Scene, int], None]
+
+
+def describe_error(e: BaseException) -> str:
+    """The message a user sees for an exception: input errors as they are, bugs as a
+    short note (their traceback goes to the server log)."""
+    if isinstance(e, INPUT_ERRORS):
+        return str(e)
+    log.error("internal error: %s", "".join(traceback.format_exception(e)))
+    return f"internal error ({type(e).__name__}: {e}); details are in the server log"
+
+
+def validate_scene(scene: Scene) -> None:
+    """Check a scene as strictly as a scene file is checked (ranges, names, the robot's
+    links) by writing it as a document and reading it back.
+
+    Raises:
+        SceneError: naming the bad field, e.g. ``planner.dt: must be > 0, got -1``.
+    """
+    scene_from_dict(scene_to_dict(scene), source=scene.source, base_dir=scene.base_dir)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """What the planner made of one generation of the scene.
+
+    Attributes:
+        generation: the edit counter this result belongs to.
+        scene: the scene that was planned.
+        traj: the plan (it may stop early at an IK failure), or None with ``error``.
+        prepared: robot, geometry and path the plan used.
+        error: why there is no plan (the scene cannot be planned), for the user.
+        compare: the same scene planned with the force fields off (None until the
+            checker gets to it, or if that plan failed).
+        verify_state: ``pending`` until the exact check ran, then ``done``;
+            ``unavailable`` without ``ff3d.verify``; ``failed`` with ``verify_message``.
+        verify_message: why the verification failed or is unavailable.
+        plan_time_s: wall time of prepare + plan, s.
+        edited_at: ``time.perf_counter()`` of the edit that made this generation.
+    """
+
+    generation: int
+    scene: Scene
+    traj: Trajectory | None
+    prepared: PreparedPlan | None
+    error: str | None = None
+    compare: Trajectory | None = None
+    verify_state: VerifyState = "off"
+    verify_message: str = ""
+    plan_time_s: float = 0.0
+    edited_at: float = 0.0
+
+    @property
+    def verification(self) -> Any:
+        return None if self.traj is None else self.traj.verification
+
+
+def min_waypoints_message(scene: Scene) -> str | None:
+    """Why a scene's path cannot be planned yet (fewer than two waypoints), or None."""
+    n = 0 if scene.path is None else len(scene.path.waypoints)
+    if n >= 2:
+        return None
+    return (
+        f"the path has {n} waypoint{'s' if n != 1 else ''}: click a work surface to add "
+        "waypoints (at least 2)"
+    )
+
+
+def _load_verify() -> tuple[Callable[..., Any] | None, str]:
+    try:
+        from ff3d.verify import verify  # the exact check (another module's work)
+    except ImportError as e:
+        return None, f"exact verification is not available ({e})"
+    return verify, ""
+
+
+class Session:
+    """The scene being edited, its undo history and its newest plan.
+
+    Args:
+        scene: the starting scene.
+        compare: also plan every generation with the fields off.
+        verify: run the exact verification after every plan (when available).
+        start: start the worker threads now (tests may start them later).
+    """
+
+    def __init__(
+        self, scene: Scene, *, compare: bool = True, verify: bool = True, start: bool = True
+    ):
+        self._cond = threading.Condition(threading.RLock())
+        self._scene = scene
+        self._generation = 1
+        self._edited_at: dict[int, float] = {1: time.perf_counter()}
+        self._undo: list[tuple[Scene, str]] = []
+        self._redo: list[tuple[Scene, str]] = []
+        self._coalesce: Hashable | None = None
+        self._taken = 0  # the generation the planner last took
+        self._latest: PlanResult | None = None
+        self._check_box: PlanResult | None = None  # the checker's mailbox
+        self._closed = False
+        self._listeners: list[Listener] = []
+        self._scene_listeners: list[SceneListener] = []
+        self.compare_enabled = compare
+        self.verify_enabled = verify
+        self.discarded = 0  # stale plans dropped (superseded while planning)
+        self.last_label = "open"
+        self._threads = [
+            threading.Thread(target=self._plan_loop, name="ff3d-planner", daemon=True),
+            threading.Thread(target=self._check_loop, name="ff3d-checker", daemon=True),
+        ]
+        if start:
+            self.start()
+
+    # -- reading -----------------------------------------------------------------------
+    @property
+    def scene(self) -> Scene:
+        with self._cond:
+            return self._scene
+
+    @property
+    def generation(self) -> int:
+        with self._cond:
+            return self._generation
+
+    def snapshot(self) -> tuple[Scene, int]:
+        """The scene and its generation, read together."""
+        with self._cond:
+            return self._scene, self._generation
+
+    @property
+    def latest(self) -> PlanResult | None:
+        """The newest published result (it may be older than :attr:`generation`)."""
+        with self._cond:
+            return self._latest
+
+    @property
+    def can_undo(self) -> bool:
+        with self._cond:
+            return bool(self._undo)
+
+    @property
+    def can_redo(self) -> bool:
+        with self._cond:
+            return bool(self._redo)
+
+    def undo_label(self) -> str | None:
+        with self._cond:
+            return self._undo[-1][1] if self._undo else None
+
+    def edited_at(self, generation: int) -> float:
+        with self._cond:
+            return self._edited_at.get(generation, 0.0)
+
+    # -- listening ---------------------------------------------------------------------
+    def subscribe(self, listener: Listener) -> None:
+        """Call ``listener(result, what)`` for every published result."""
+        self._listeners.append(listener)
+
+    def on_scene_change(self, listener: SceneListener) -> None:
+        """Call ``listener(scene, generation)`` after every edit, in the editing thread."""
+        self._scene_listeners.append(listener)
+
+    # -- editing -----------------------------------------------------------------------
+    def edit(
+        self,
+        change: Callable[[Scene], Scene],
+        label: str,
+        *,
+        coalesce: Hashable | None = None,
+        validate: bool = False,
+    ) -> int:
+        """Apply ``change`` to the current scene atomically and schedule a plan.
+
+        Args:
+            change: the current scene to the new one; it may raise
+                :class:`~ff3d.scene.SceneError` (then nothing changes).
+            label: what the edit was, for the undo button.
+            coalesce: consecutive edits with the same key (one drag, one slider being
+                moved) make a single undo step.
+            validate: check the new scene as strictly as a scene file.
+
+        Returns:
+            The new generation (the current one if ``change`` returned the same scene).
+        """
+        with self._cond:
+            if self._closed:
+                raise RuntimeError("the session is closed")
+            old = self._scene
+            new = change(old)
+            if new is old:
+                return self._generation
+            if validate:
+                validate_scene(new)
+            if coalesce is None or coalesce != self._coalesce or not self._undo:
+                self._undo.append((old, label))
+                del self._undo[:-MAX_UNDO]
+            self._coalesce = coalesce
+            self._redo.clear()
+            gen = self._commit(new, label)
+        self._notify_scene(new, gen)
+        return gen
+
+    def load(self, scene: Scene, label: str = "open scene") -> int:
+        """Replace the whole scene (undoable)."""
+        return self.edit(lambda _: scene, label)
+
+    def end_coalescing(self) -> None:
+        """The current drag or slide ended: the next edit is a new undo step."""
+        with self._cond:
+            self._coalesce = None
+
+    def undo(self) -> bool:
+        """Go back one edit; False if there is nothing to undo."""
+        with self._cond:
+            if not self._undo:
+                return False
+            scene, label = self._undo.pop()
+            self._redo.append((self._scene, label))
+            self._coalesce = None
+            gen = self._commit(scene, f"undo {label}")
+        self._notify_scene(scene, gen)
+        return True
+
+    def redo(self) -> bool:
+        """Re-apply the last undone edit; False if there is none."""
+        with self._cond:
+            if not self._redo:
+                return False
+            scene, label = self._redo.pop()
+            self._undo.append((self._scene, label))
+            self._coalesce = None
+            gen = self._commit(scene, f"redo {label}")
+        self._notify_scene(scene, gen)
+        return True
+
+    def replan(self) -> int:
+        """Plan the current scene again (a new generation, no undo step)."""
+        with self._cond:
+            gen = self._commit(self._scene, "replan")
+        return gen
+
+    def set_compare(self, enabled: bool) -> None:
+        """Plan with the fields off too (from now; the current plan is re-checked)."""
+        with self._cond:
+            self.compare_enabled = enabled
+            if enabled and self._latest is not None and self._latest.traj is not None:
+                if self._latest.compare is None:
+                    self._check_box = self._latest
+                    self._cond.notify_all()
+
+    def _commit(self, scene: Scene, label: str) -> int:
+        self._scene = scene
+        self._generation += 1
+        self._edited_at[self._generation] = time.perf_counter()
+        for g in [g for g in self._edited_at if g < self._generation - 64]:
+            del self._edited_at[g]
+        self.last_label = label
+        self._cond.notify_all()
+        return self._generation
+
+    def _notify_scene(self, scene: Scene, gen: int) -> None:
+        for cb in list(self._scene_listeners):
+            try:
+                cb(scene, gen)
+            except Exception as e:  # a listener's bug must not undo the edit
+                describe_error(e)
+
+    # -- waiting (tests, measurements) --------------------------------------------------
+    def wait(
+        self,
+        generation: int | None = None,
+        *,
+        what: Literal["plan", "compare", "verify"] = "plan",
+        timeout: float = 30.0,
+    ) -> PlanResult:
+        """Block until the result of ``generation`` (default: the current one) or a
+        newer one is published, with its comparison or verification if asked.
+
+        Raises:
+            TimeoutError: if it does not come within ``timeout`` seconds.
+        """
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            g = self._generation if generation is None else generation
+            while True:
+                r = self._latest
+                if r is not None and r.generation >= g and self._has(r, what):
+                    return r
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"no {what} result for generation {g} in {timeout} s")
+                self._cond.wait(left)
+
+    @staticmethod
+    def _has(r: PlanResult, what: str) -> bool:
+        if what == "plan" or r.traj is None:
+            return True
+        if what == "compare":
+            return r.compare is not None
+        return r.verify_state not in ("pending",)
+
+    # -- workers -----------------------------------------------------------------------
+    def start(self) -> None:
+        for t in self._threads:
+            if not t.is_alive():
+                t.start()
+
+    def close(self) -> None:
+        """Stop the workers (a plan in progress finishes and is dropped)."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        for t in self._threads:
+            if t.is_alive() and t is not threading.current_thread():
+                t.join(timeout=5.0)
+
+    def _plan_loop(self) -> None:
+        while True:
+            with self._cond:
+                while not self._closed and self._generation == self._taken:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                gen, scene = self._generation, self._scene
+                edited_at = self._edited_at.get(gen, 0.0)
+                self._taken = gen
+            result = self._plan_one(gen, scene, edited_at)
+            with self._cond:
+                if self._closed:
+                    return
+                if gen != self._generation:
+                    self.discarded += 1  # superseded while planning: never drawn
+                    continue
+                self._latest = result
+                if result.traj is not None:
+                    self._check_box = result
+                self._cond.notify_all()
+            self._emit(result, "plan")
+
+    def _plan_one(self, gen: int, scene: Scene, edited_at: float) -> PlanResult:
+        t0 = time.perf_counter()
+        missing = min_waypoints_message(scene)
+        if missing is not None:
+            return PlanResult(gen, scene, None, None, error=missing, edited_at=edited_at)
+        try:
+            prep = prepare(scene)
+            traj = plan(scene, prepared=prep)
+        except Exception as e:
+            return PlanResult(gen, scene, None, None, error=describe_error(e), edited_at=edited_at)
+        state: VerifyState = "pending" if self.verify_enabled else "off"
+        return PlanResult(
+            gen,
+            scene,
+            traj,
+            prep,
+            verify_state=state,
+            plan_time_s=time.perf_counter() - t0,
+            edited_at=edited_at,
+        )
+
+    def _check_loop(self) -> None:
+        verify_fn: Callable[..., Any] | None = None
+        verify_why = ""
+        loaded = False
+        while True:
+            with self._cond:
+                while not self._closed and self._check_box is None:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                job, self._check_box = self._check_box, None
+            assert job is not None and job.traj is not None and job.prepared is not None
+            if self.compare_enabled and job.compare is None:
+                try:
+                    off = job.scene.replace(
+                        planner=dataclasses.replace(job.scene.planner, fields=False)
+                    )
+                    cmp = plan(off, prepared=dataclasses.replace(job.prepared, scene=off))
+                except Exception as e:
+                    describe_error(e)
+                    cmp = None
+                if cmp is not None and not self._publish(job.generation, compare=cmp):
+                    continue
+            if job.verify_state != "pending":
+                continue
+            if not loaded:
+                verify_fn, verify_why = _load_verify()
+                loaded = True
+            if verify_fn is None:
+                self._publish(job.generation, verify_state="unavailable", verify_message=verify_why)
+                continue
+            try:
+                v = verify_fn(job.traj, job.prepared)
+            except Exception as e:
+                self._publish(
+                    job.generation, verify_state="failed", verify_message=describe_error(e)
+                )
+                continue
+            self._publish(job.generation, verification=v, verify_state="done")
+
+    def _publish(self, gen: int, *, verification: Any = None, **changes: Any) -> bool:
+        """Update the newest result if it still is ``gen``; False if it is stale."""
+        with self._cond:
+            r = self._latest
+            if self._closed or r is None or r.generation != gen or gen != self._generation:
+                return False
+            if verification is not None and r.traj is not None:
+                changes["traj"] = dataclasses.replace(r.traj, verification=verification)
+            r = dataclasses.replace(r, **changes)
+            self._latest = r
+            self._cond.notify_all()
+        what = "compare" if "compare" in changes else "verify"
+        self._emit(r, what)
+        return True
+
+    def _emit(self, result: PlanResult, what: str) -> None:
+        for cb in list(self._listeners):
+            try:
+                cb(result, what)
+            except Exception as e:  # a drawing bug must not stop the planner
+                describe_error(e)
