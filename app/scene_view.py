@@ -1,0 +1,203 @@
+"""The editable scene in the 3D view: obstacle meshes (work surfaces marked), the
+waypoints with their numbers and the straight path between them, and the two gizmos
+(one on the selected obstacle, one on the selected waypoint).
+
+:meth:`SceneView.update` draws a scene by difference with what is drawn: a moved
+obstacle changes one pose, an edited one resends only its own mesh.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+
+from app.editing import local_mesh
+from ff3d import transforms as tf
+from ff3d.scene import Scene
+
+WORK_SURFACE_TINT = np.array([0.55, 0.78, 1.0])
+SELECTED_TINT = np.array([1.0, 0.62, 0.2])
+WAYPOINT_RGB = np.array([30, 170, 90], dtype=np.uint8)
+SELECTED_WAYPOINT_RGB = np.array([255, 150, 30], dtype=np.uint8)
+WAYPOINT_RADIUS_M = 0.015
+
+
+def node_name(name: str) -> str:
+    """A scene-tree-safe node name for an obstacle name (no slashes)."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "_"
+
+
+def mix(rgb: tuple[float, float, float], tint: np.ndarray, amount: float) -> tuple[int, int, int]:
+    c = np.clip((1 - amount) * np.asarray(rgb, dtype=np.float64) + amount * tint, 0, 1)
+    r, g, b = (round(255 * float(x)) for x in c)
+    return (r, g, b)
+
+
+@dataclass
+class _Drawn:
+    key: str
+    color: tuple[int, int, int]
+    handle: viser.MeshHandle
+    label: viser.LabelHandle | None
+
+
+class SceneView:
+    """Obstacles, waypoints and gizmos of the scene being edited."""
+
+    def __init__(self, server: viser.ViserServer):
+        self.server = server
+        self._lock = threading.RLock()
+        self._drawn: dict[str, _Drawn] = {}
+        self._labels: list[viser.LabelHandle] = []
+        self.markers: viser.BatchedMeshHandle | None = None
+        self.preview: viser.LineSegmentsHandle | None = None
+        self.obstacle_gizmo = server.scene.add_transform_controls(
+            "/edit/obstacle_gizmo", scale=0.35, visible=False, depth_test=False
+        )
+        self.waypoint_gizmo = server.scene.add_transform_controls(
+            "/edit/waypoint_gizmo",
+            scale=0.18,
+            disable_rotations=True,
+            visible=False,
+            depth_test=False,
+        )
+        self.gizmo_target: str | None = None  # the obstacle the gizmo is on
+        self.gizmo_waypoint: int | None = None
+
+    def update(
+        self,
+        scene: Scene,
+        selected_obstacle: str | None,
+        selected_waypoint: int | None,
+        dragging: frozenset[str] = frozenset(),
+    ) -> None:
+        """Draw ``scene``; ``dragging`` names the gizmos a user is dragging now
+        (``"obstacle"``, ``"waypoint"``): those are not moved under the user's hand."""
+        with self._lock, self.server.atomic():
+            self._update_obstacles(scene, selected_obstacle)
+            self._update_waypoints(scene, selected_waypoint)
+            self._update_gizmos(scene, selected_obstacle, selected_waypoint, dragging)
+
+    def _update_obstacles(self, scene: Scene, selected: str | None) -> None:
+        names = {o.name for o in scene.obstacles}
+        for name in [n for n in self._drawn if n not in names]:
+            self._remove(self._drawn.pop(name))
+        for o in scene.obstacles:
+            key = o.geometry_key()
+            if o.name == selected:
+                color = mix(o.color, SELECTED_TINT, 0.55)
+            elif o.work_surface:
+                color = mix(o.color, WORK_SURFACE_TINT, 0.5)
+            else:
+                color = mix(o.color, np.zeros(3), 0.0)
+            d = self._drawn.get(o.name)
+            if d is None or d.key != key or d.color != color:
+                if d is not None:
+                    self._remove(d)
+                mesh = local_mesh(scene, o.name)
+                handle = self.server.scene.add_mesh_simple(
+                    f"/obstacles/{node_name(o.name)}",
+                    mesh.vertices,
+                    mesh.faces,
+                    color=color,
+                    flat_shading=False,
+                    side="double",
+                )
+                label = None
+                if o.work_surface:
+                    label = self.server.scene.add_label(
+                        f"/obstacles/{node_name(o.name)}/label",
+                        f"{o.name} (work surface)",
+                    )
+                d = _Drawn(key, color, handle, label)
+                self._drawn[o.name] = d
+            T = np.asarray(o.T_world_obstacle)
+            d.handle.position = T[:3, 3]
+            d.handle.wxyz = tf.quat_from_matrix(T[:3, :3])
+
+    @staticmethod
+    def _remove(d: _Drawn) -> None:
+        if d.label is not None:
+            d.label.remove()  # before its parent, which would take it along
+        d.handle.remove()
+
+    def _update_waypoints(self, scene: Scene, selected: int | None) -> None:
+        wps = [] if scene.path is None else [w.point for w in scene.path.waypoints]
+        P = np.array(wps, dtype=np.float64).reshape(-1, 3)
+        n = len(P)
+        if self.markers is not None and len(self.markers.batched_positions) != n:
+            self.markers.remove()
+            self.markers = None
+        if n == 0:
+            if self.markers is not None:
+                self.markers.remove()
+                self.markers = None
+        else:
+            colors = np.tile(WAYPOINT_RGB, (n, 1))
+            if selected is not None and 0 <= selected < n:
+                colors[selected] = SELECTED_WAYPOINT_RGB
+            if self.markers is None:
+                import trimesh
+
+                s = trimesh.creation.icosphere(subdivisions=2, radius=WAYPOINT_RADIUS_M)
+                self.markers = self.server.scene.add_batched_meshes_simple(
+                    "/path/waypoints", s.vertices, s.faces,
+                    np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), P,
+                    batched_colors=colors, lod="off",
+                )  # fmt: skip
+            else:
+                self.markers.batched_positions = P.astype(np.float32)
+                self.markers.batched_colors = colors
+        while len(self._labels) > n:
+            self._labels.pop().remove()
+        while len(self._labels) < n:
+            i = len(self._labels)
+            self._labels.append(self.server.scene.add_label(f"/path/labels/w{i}", str(i + 1)))
+        for i, lab in enumerate(self._labels):
+            lab.position = P[i].copy()
+        if n >= 2:
+            segs = np.stack([P[:-1], P[1:]], axis=1)
+            if self.preview is None:
+                self.preview = self.server.scene.add_line_segments(
+                    "/path/preview", segs, (120, 200, 140), thickness=0.002
+                )
+            else:
+                self.preview.points = segs.astype(np.float32)
+        elif self.preview is not None:
+            self.preview.remove()
+            self.preview = None
+
+    def _update_gizmos(
+        self,
+        scene: Scene,
+        selected_obstacle: str | None,
+        selected_waypoint: int | None,
+        dragging: frozenset[str],
+    ) -> None:
+        names = [o.name for o in scene.obstacles]
+        og = self.obstacle_gizmo
+        if selected_obstacle in names:
+            if "obstacle" not in dragging:
+                T = np.asarray(scene.obstacle(selected_obstacle).T_world_obstacle)
+                og.position = T[:3, 3]
+                og.wxyz = tf.quat_from_matrix(T[:3, :3])
+            og.visible = True
+            self.gizmo_target = selected_obstacle
+        else:
+            og.visible = False
+            self.gizmo_target = None
+        wg = self.waypoint_gizmo
+        n = 0 if scene.path is None else len(scene.path.waypoints)
+        if selected_waypoint is not None and 0 <= selected_waypoint < n:
+            assert scene.path is not None
+            if "waypoint" not in dragging:
+                wg.position = np.asarray(scene.path.waypoints[selected_waypoint].point)
+            wg.visible = True
+            self.gizmo_waypoint = selected_waypoint
+        else:
+            wg.visible = False
+            self.gizmo_waypoint = None
