@@ -1,0 +1,106 @@
+"""Fixtures for the app tests: a real viser server on a free loopback port, and helpers
+that drive it the way a browser does.
+
+Gizmo drags go through viser's own handler for the client's transform-controls messages
+(``SceneApi._handle_transform_controls_*``, run on viser's event loop), so the handle's
+pose is updated and the registered callbacks are dispatched exactly as for a browser.
+That is viser-internal API; ``viser<1.2`` is pinned in pyproject.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+import viser
+from viser import _messages
+
+from app.viewer import AppHandle, start_app
+from ff3d.data import list_scenes
+
+
+def case_names() -> list[str]:
+    """Every paper case in ``scenes/`` (``case*``); case 1 at least."""
+    return [n for n in list_scenes() if n.startswith("case")]
+
+
+def wait_until(cond: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
+    """Poll ``cond`` until it is truthy (a guard against hanging, not a speed check)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        v = cond()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what}: not reached within {timeout} s")
+        time.sleep(0.01)
+
+
+def drag(
+    h: AppHandle,
+    handle: viser.TransformControlsHandle,
+    position: Any,
+    wxyz: Any = None,
+    phases: tuple[str, ...] = ("start", "update", "end"),
+) -> None:
+    """Drag a gizmo to a pose as a browser would (messages into viser's handlers), and
+    wait until the app has applied the events."""
+    server = h.server
+    api = server.scene
+    name = handle.name
+    q = tuple(map(float, handle.wxyz if wxyz is None else wxyz))
+    p = tuple(map(float, position))
+    for phase in phases:
+        if phase == "start":
+            coro = api._handle_transform_controls_drag_start(
+                0, _messages.TransformControlsDragStartMessage(name=name)
+            )
+        elif phase == "update":
+            coro = api._handle_transform_controls_updates(
+                0, _messages.TransformControlsUpdateMessage(name=name, wxyz=q, position=p)
+            )
+        else:
+            coro = api._handle_transform_controls_drag_end(
+                0, _messages.TransformControlsDragEndMessage(name=name)
+            )
+        asyncio.run_coroutine_threadsafe(coro, server.get_event_loop()).result(timeout=10)  # type: ignore[arg-type]
+    h.app.wait_gizmo_events()
+
+
+def ray_to(point: Any, from_offset: Any = (0.0, 0.0, -1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """A click ray that hits ``point`` from ``point + from_offset``."""
+    p = np.asarray(point, dtype=np.float64)
+    o = p + np.asarray(from_offset, dtype=np.float64)
+    d = p - o
+    return o, d / np.linalg.norm(d)
+
+
+@pytest.fixture
+def app() -> Iterator[AppHandle]:
+    """The app on case 1, planned and drawn."""
+    h = start_app("case1_ceiling", port=0)
+    try:
+        h.app.wait_drawn()
+        yield h
+    finally:
+        h.stop()
+
+
+@pytest.fixture
+def start() -> Iterator[Callable[..., AppHandle]]:
+    """Start apps on other scenes; all stopped at the end."""
+    handles: list[AppHandle] = []
+
+    def make(scene: str | None = None) -> AppHandle:
+        h = start_app(scene, port=0)
+        handles.append(h)
+        h.app.wait_drawn()
+        return h
+
+    yield make
+    for h in handles:
+        h.stop()
