@@ -25,31 +25,34 @@ from numpy.typing import ArrayLike, NDArray
 
 from ff3d.transforms import FloatArray
 
-#: Triangles per BVH leaf.
-LEAF_SIZE = 4
+#: Triangles per BVH leaf (2: a box face, or any quad, is one leaf with a tight box).
+LEAF_SIZE = 2
 #: Maximum BVH depth the query stack allows for (the builder stays far below it).
 MAX_DEPTH = 96
+#: Scratch the query needs: the traversal stack, then the obstacle order.
+STACK_SIZE = 2 * MAX_DEPTH + 8
 
 
 @dataclass(frozen=True, eq=False)
 class MeshBVH:
     """A triangle mesh in its own frame with its BVH.
 
+    The node layout is compact for the cache: ``node_box[i] = (lo, hi)`` in one row, and
+    ``node_first[i]`` is the first child (the second is ``first + 1``) of an inner node or
+    the first triangle of a leaf (``node_count[i] > 0``).
+
     Attributes:
         triangles: ``(n, 3, 3)`` vertex coordinates of each triangle (m), BVH order.
         face_index: ``(n,)`` index of each triangle in the source mesh's faces.
-        node_lo, node_hi: ``(m, 3)`` node AABBs.
-        node_left, node_right: ``(m,)`` children (-1 in leaves).
-        node_start, node_count: ``(m,)`` triangle range of leaves (count 0 in inner nodes).
+        node_box: ``(m, 6)`` node AABBs, ``lo`` then ``hi``.
+        node_first: ``(m,)`` first child or first triangle.
+        node_count: ``(m,)`` triangles in a leaf, 0 for inner nodes.
     """
 
     triangles: FloatArray
     face_index: NDArray[np.int64]
-    node_lo: FloatArray
-    node_hi: FloatArray
-    node_left: NDArray[np.int64]
-    node_right: NDArray[np.int64]
-    node_start: NDArray[np.int64]
+    node_box: FloatArray
+    node_first: NDArray[np.int64]
     node_count: NDArray[np.int64]
 
     @property
@@ -73,28 +76,23 @@ class MeshBVH:
         n = len(tris)
         max_nodes = 2 * n + 1  # a binary tree with at most n leaves
         order = np.arange(n, dtype=np.int64)
-        lo = np.empty((max_nodes, 3))
-        hi = np.empty((max_nodes, 3))
-        left = np.full(max_nodes, -1, dtype=np.int64)
-        right = np.full(max_nodes, -1, dtype=np.int64)
-        start = np.zeros(max_nodes, dtype=np.int64)
+        box = np.empty((max_nodes, 6))
+        first = np.zeros(max_nodes, dtype=np.int64)
         count = np.zeros(max_nodes, dtype=np.int64)
-        m = _build_nb(tris, order, lo, hi, left, right, start, count, LEAF_SIZE)
+        m = _build_nb(tris, order, box, first, count, LEAF_SIZE)
         return MeshBVH(
             triangles=np.ascontiguousarray(tris[order]),
             face_index=order,
-            node_lo=lo[:m].copy(),
-            node_hi=hi[:m].copy(),
-            node_left=left[:m].copy(),
-            node_right=right[:m].copy(),
-            node_start=start[:m].copy(),
+            node_box=box[:m].copy(),
+            node_first=first[:m].copy(),
             node_count=count[:m].copy(),
         )
 
 
 @nb.njit(cache=True)
-def _build_nb(tris, order, lo, hi, left, right, start, count, leaf_size):  # pragma: no cover
-    """Top-down object-median split on the longest axis of the centroid bounds."""
+def _build_nb(tris, order, box, first, count, leaf_size):  # pragma: no cover
+    """Top-down object-median split on the longest axis of the centroid bounds; the two
+    children of a node are allocated next to each other."""
     n = tris.shape[0]
     cent = np.empty((n, 3))
     tlo = np.empty((n, 3))
@@ -105,29 +103,29 @@ def _build_nb(tris, order, lo, hi, left, right, start, count, leaf_size):  # pra
             tlo[i, a] = min(x0, min(x1, x2))
             thi[i, a] = max(x0, max(x1, x2))
             cent[i, a] = (x0 + x1 + x2) / 3.0
-    # explicit stack of (node, begin, end)
-    stack = np.empty((2 * MAX_DEPTH + 8, 3), dtype=np.int64)
-    sp = 0
+    stack = np.empty((STACK_SIZE, 3), dtype=np.int64)  # (node, begin, end)
     stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, n
     sp = 1
     n_nodes = 1
+    clo = np.empty(3)
+    chi = np.empty(3)
     while sp > 0:
         sp -= 1
         node, b, e = stack[sp, 0], stack[sp, 1], stack[sp, 2]
         for a in range(3):
-            lo[node, a] = math.inf
-            hi[node, a] = -math.inf
-        clo = np.full(3, math.inf)
-        chi = np.full(3, -math.inf)
+            box[node, a] = math.inf
+            box[node, 3 + a] = -math.inf
+            clo[a] = math.inf
+            chi[a] = -math.inf
         for k in range(b, e):
             i = order[k]
             for a in range(3):
-                lo[node, a] = min(lo[node, a], tlo[i, a])
-                hi[node, a] = max(hi[node, a], thi[i, a])
+                box[node, a] = min(box[node, a], tlo[i, a])
+                box[node, 3 + a] = max(box[node, 3 + a], thi[i, a])
                 clo[a] = min(clo[a], cent[i, a])
                 chi[a] = max(chi[a], cent[i, a])
         if e - b <= leaf_size:
-            start[node] = b
+            first[node] = b
             count[node] = e - b
             continue
         axis = 0
@@ -144,41 +142,50 @@ def _build_nb(tris, order, lo, hi, left, right, start, count, leaf_size):  # pra
         for k in range(e - b):
             order[b + k] = seg[srt[k]]
         mid = (b + e) // 2
-        l_node = n_nodes
-        r_node = n_nodes + 1
+        child = n_nodes
         n_nodes += 2
-        left[node] = l_node
-        right[node] = r_node
-        stack[sp, 0], stack[sp, 1], stack[sp, 2] = r_node, mid, e
+        first[node] = child
+        count[node] = 0
+        stack[sp, 0], stack[sp, 1], stack[sp, 2] = child + 1, mid, e
         sp += 1
-        stack[sp, 0], stack[sp, 1], stack[sp, 2] = l_node, b, mid
+        stack[sp, 0], stack[sp, 1], stack[sp, 2] = child, b, mid
         sp += 1
     return n_nodes
 
 
 @nb.njit(cache=True)
-def _box_dist(p0, p1, p2, lo, hi):  # pragma: no cover - compiled
-    """Euclidean distance from point (p0, p1, p2) to an AABB."""
-    d = 0.0
-    x = (p0, p1, p2)
+def _box_bound(A, B, box, best):  # pragma: no cover - compiled
+    """dist(A, box) + dist(B, box) for a ``(lo, hi)`` row: a lower bound of
+    ``|p - A| + |p - B|`` over anything inside the box; ``inf`` as soon as it is clear
+    that it reaches ``best`` (each term alone does, judged on squares: no square root)."""
+    da = 0.0
+    db = 0.0
     for a in range(3):
-        if x[a] < lo[a]:
-            t = lo[a] - x[a]
-            d += t * t
-        elif x[a] > hi[a]:
-            t = x[a] - hi[a]
-            d += t * t
-    return math.sqrt(d)
+        lo, hi = box[a], box[3 + a]
+        x = A[a]
+        if x < lo:
+            da += (lo - x) * (lo - x)
+        elif x > hi:
+            da += (x - hi) * (x - hi)
+        y = B[a]
+        if y < lo:
+            db += (lo - y) * (lo - y)
+        elif y > hi:
+            db += (y - hi) * (y - hi)
+    b2 = best * best
+    if da >= b2 or db >= b2:
+        return math.inf
+    return math.sqrt(da) + math.sqrt(db)
 
 
 @nb.njit(cache=True)
-def _edge_min(u, w, A, B, out):  # pragma: no cover - compiled
-    """min over the segment u-w of |p-A| + |p-B|; the point into ``out``; returns the value."""
+def _edge_min(u, w, A, B, best):  # pragma: no cover - compiled
+    """min over the segment u-w of |p-A| + |p-B| if it is below ``best``:
+    ``(value, px, py, pz)``, value ``inf`` when it cannot beat ``best``."""
     ex, ey, ez = w[0] - u[0], w[1] - u[1], w[2] - u[2]
     ell = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if ell < 1e-300:
-        t = 0.0
-    else:
+    px, py, pz = u[0], u[1], u[2]
+    if ell > 1e-300:
         ex, ey, ez = ex / ell, ey / ell, ez / ell
         ax, ay, az = A[0] - u[0], A[1] - u[1], A[2] - u[2]
         bx, by, bz = B[0] - u[0], B[1] - u[1], B[2] - u[2]
@@ -186,20 +193,23 @@ def _edge_min(u, w, A, B, out):  # pragma: no cover - compiled
         sb = bx * ex + by * ey + bz * ez
         ra = math.sqrt(max(0.0, ax * ax + ay * ay + az * az - sa * sa))
         rb = math.sqrt(max(0.0, bx * bx + by * by + bz * bz - sb * sb))
+        # unfold A and B to opposite sides of the line: the straight line between them
+        # is the minimum over the whole line, a lower bound for the segment
+        if (sb - sa) * (sb - sa) + (ra + rb) * (ra + rb) >= best * best:
+            return math.inf, px, py, pz
         if ra + rb > 0.0:
-            # unfold A and B to opposite sides of the line: the straight line between
-            # them crosses the axis at the minimiser
-            t = sa + (sb - sa) * ra / (ra + rb)
+            t = sa + (sb - sa) * ra / (ra + rb)  # where that line crosses the axis
         else:
             t = 0.5 * (sa + sb)
         t = min(ell, max(0.0, t))
-    px = u[0] + t * ex if ell >= 1e-300 else u[0]
-    py = u[1] + t * ey if ell >= 1e-300 else u[1]
-    pz = u[2] + t * ez if ell >= 1e-300 else u[2]
-    out[0], out[1], out[2] = px, py, pz
-    da = math.sqrt((px - A[0]) ** 2 + (py - A[1]) ** 2 + (pz - A[2]) ** 2)
-    db = math.sqrt((px - B[0]) ** 2 + (py - B[1]) ** 2 + (pz - B[2]) ** 2)
-    return da + db
+        px, py, pz = u[0] + t * ex, u[1] + t * ey, u[2] + t * ez
+    da = math.sqrt(
+        (px - A[0]) * (px - A[0]) + (py - A[1]) * (py - A[1]) + (pz - A[2]) * (pz - A[2])
+    )
+    db = math.sqrt(
+        (px - B[0]) * (px - B[0]) + (py - B[1]) * (py - B[1]) + (pz - B[2]) * (pz - B[2])
+    )
+    return da + db, px, py, pz
 
 
 @nb.njit(cache=True)
@@ -218,8 +228,14 @@ def _in_triangle(px, py, pz, v0, e1x, e1y, e1z, e2x, e2y, e2z):  # pragma: no co
 
 
 @nb.njit(cache=True)
-def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
-    """Exact min over triangle ``tri`` (3, 3) of |p-A| + |p-B|; the point into ``out``."""
+def triangle_min_bounded_nb(tri, A, B, best, out):  # pragma: no cover - compiled
+    """Exact min over triangle ``tri`` (3, 3) of |p-A| + |p-B| when it is below ``best``
+    (the point into ``out``); ``inf`` when the triangle cannot beat ``best``.
+
+    The minimum over the triangle's plane (the mirror point, or |AB| when A and B are on
+    either side) bounds the triangle from below, and each edge line's minimum bounds that
+    edge: most triangles of a query are settled by one square root.
+    """
     v0, v1, v2 = tri[0], tri[1], tri[2]
     e1x, e1y, e1z = v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]
     e2x, e2y, e2z = v2[0] - v0[0], v2[1] - v0[1], v2[2] - v0[2]
@@ -227,7 +243,6 @@ def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
     ny = e1z * e2x - e1x * e2z
     nz = e1x * e2y - e1y * e2x
     nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-    dab = math.sqrt((A[0] - B[0]) ** 2 + (A[1] - B[1]) ** 2 + (A[2] - B[2]) ** 2)
     if nn > 1e-300:
         nx, ny, nz = nx / nn, ny / nn, nz / nn
         ha = (A[0] - v0[0]) * nx + (A[1] - v0[1]) * ny + (A[2] - v0[2]) * nz
@@ -235,6 +250,9 @@ def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
         if ha == 0.0 and hb == 0.0:
             # both foci in the plane: |AB| wherever the segment AB meets the triangle; an
             # endpoint inside is checked here, a crossing of an edge by the edges below
+            dab = math.sqrt((A[0] - B[0]) ** 2 + (A[1] - B[1]) ** 2 + (A[2] - B[2]) ** 2)
+            if dab >= best:
+                return math.inf
             if _in_triangle(A[0], A[1], A[2], v0, e1x, e1y, e1z, e2x, e2y, e2z):
                 out[0], out[1], out[2] = A[0], A[1], A[2]
                 return dab
@@ -249,23 +267,35 @@ def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
                 # mirror B through the plane; the line A -> B' crosses it at the minimum
                 bx, by, bz = B[0] - 2 * hb * nx, B[1] - 2 * hb * ny, B[2] - 2 * hb * nz
                 s = ha / (ha + hb)
+            plane = math.sqrt((bx - A[0]) ** 2 + (by - A[1]) ** 2 + (bz - A[2]) ** 2)
+            if plane >= best:
+                return math.inf  # not even the whole plane beats the best so far
             px = A[0] + s * (bx - A[0])
             py = A[1] + s * (by - A[1])
             pz = A[2] + s * (bz - A[2])
             if _in_triangle(px, py, pz, v0, e1x, e1y, e1z, e2x, e2y, e2z):
                 out[0], out[1], out[2] = px, py, pz
-                da = math.sqrt((px - A[0]) ** 2 + (py - A[1]) ** 2 + (pz - A[2]) ** 2)
-                db = math.sqrt((px - B[0]) ** 2 + (py - B[1]) ** 2 + (pz - B[2]) ** 2)
-                return da + db
+                return plane
     # the plane's minimum is outside the triangle: by convexity it lies on an edge
-    best = math.inf
-    tmp = np.empty(3)
-    for k in range(3):
-        val = _edge_min(tri[k], tri[(k + 1) % 3], A, B, tmp)
-        if val < best:
-            best = val
-            out[0], out[1], out[2] = tmp[0], tmp[1], tmp[2]
-    return best
+    val, bx, by, bz = _edge_min(v0, v1, A, B, best)
+    if val < best:
+        best = val
+    v, px, py, pz = _edge_min(v1, v2, A, B, best)
+    if v < val:
+        val, bx, by, bz = v, px, py, pz
+        best = min(best, v)
+    v, px, py, pz = _edge_min(v2, v0, A, B, best)
+    if v < val:
+        val, bx, by, bz = v, px, py, pz
+    if val < math.inf:
+        out[0], out[1], out[2] = bx, by, bz
+    return val
+
+
+@nb.njit(cache=True)
+def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
+    """Exact min over triangle ``tri`` (3, 3) of |p-A| + |p-B|; the point into ``out``."""
+    return triangle_min_bounded_nb(tri, A, B, math.inf, out)
 
 
 @nb.njit(cache=True)
@@ -289,18 +319,21 @@ def min_focal_sum_nb(
     root,
     tri_offset,
     tris,
-    node_lo,
-    node_hi,
-    node_left,
-    node_right,
-    node_start,
+    node_box,
+    node_first,
     node_count,
+    hint_obs,
+    hint_tri,
+    stack,
     out_point,
 ):  # pragma: no cover - compiled
     """Exact min over every active obstacle of |p-A| + |p-B| (world foci A, B).
 
-    Returns ``(value, obstacle, triangle)``; the minimising point (world) into
-    ``out_point``. ``triangle`` indexes the concatenated ``tris``. ``(inf, -1, -1)``
+    ``hint_obs``/``hint_tri`` (or -1) name a triangle evaluated first (the previous step's
+    best, say): its value starts the bound, so the walk prunes from the top; the result
+    does not depend on it. ``stack`` is int64 scratch of :data:`STACK_SIZE` + the number
+    of obstacles. Returns ``(value, obstacle, triangle)``, the minimising point (world)
+    into ``out_point``; ``triangle`` indexes the concatenated ``tris``. ``(inf, -1, -1)``
     when there is no active obstacle.
     """
     n_obs = Ts_obs_world.shape[0]
@@ -311,71 +344,80 @@ def min_focal_sum_nb(
     lb = np.empty(3)
     pt = np.empty(3)
     best_local = np.zeros(3)
-    stack = np.empty(2 * MAX_DEPTH + 8, dtype=np.int64)
-    # visit obstacles nearest-first by the bound of their root box
+    if (
+        hint_obs >= 0
+        and hint_obs < n_obs
+        and active[hint_obs]
+        and hint_tri >= tri_offset[hint_obs]
+        and hint_tri < tris.shape[0]
+    ):
+        _apply_inv(Ts_obs_world[hint_obs], A, la)
+        _apply_inv(Ts_obs_world[hint_obs], B, lb)
+        best = triangle_min_nb(tris[hint_tri], la, lb, best_local)
+        best_obs = hint_obs
+        best_tri = hint_tri
+    # obstacles nearest-first by the bound of their root box (insertion sort into the
+    # tail of the scratch; a handful of obstacles)
+    order = stack[STACK_SIZE:]
     bounds = np.empty(n_obs)
+    local = np.empty((n_obs, 2, 3))  # the foci in each obstacle's frame
+    n_vis = 0
     for o in range(n_obs):
         if not active[o]:
-            bounds[o] = math.inf
             continue
-        _apply_inv(Ts_obs_world[o], A, la)
-        _apply_inv(Ts_obs_world[o], B, lb)
-        r = root[o]
-        bounds[o] = _box_dist(la[0], la[1], la[2], node_lo[r], node_hi[r]) + _box_dist(
-            lb[0], lb[1], lb[2], node_lo[r], node_hi[r]
-        )
-    visit = np.argsort(bounds)
-    for oi in range(n_obs):
-        o = visit[oi]
-        if bounds[o] >= best:
-            break
-        _apply_inv(Ts_obs_world[o], A, la)
-        _apply_inv(Ts_obs_world[o], B, lb)
-        sp = 0
+        _apply_inv(Ts_obs_world[o], A, local[o, 0])
+        _apply_inv(Ts_obs_world[o], B, local[o, 1])
+        bnd = _box_bound(local[o, 0], local[o, 1], node_box[root[o]], best)
+        if bnd >= best:
+            continue
+        j = n_vis
+        while j > 0 and bounds[j - 1] > bnd:
+            order[j] = order[j - 1]
+            bounds[j] = bounds[j - 1]
+            j -= 1
+        order[j] = o
+        bounds[j] = bnd
+        n_vis += 1
+    for oi in range(n_vis):
+        o = order[oi]
+        if bounds[oi] >= best:
+            continue
+        la = local[o, 0]
+        lb = local[o, 1]
         stack[0] = root[o]
         sp = 1
         while sp > 0:
             sp -= 1
             node = stack[sp]
-            bnd = _box_dist(la[0], la[1], la[2], node_lo[node], node_hi[node]) + _box_dist(
-                lb[0], lb[1], lb[2], node_lo[node], node_hi[node]
-            )
-            if bnd >= best:
-                continue
             c = node_count[node]
             if c > 0:
-                s = node_start[node] + tri_offset[o]
+                s = node_first[node] + tri_offset[o]
                 for t in range(s, s + c):
-                    val = triangle_min_nb(tris[t], la, lb, pt)
+                    val = triangle_min_bounded_nb(tris[t], la, lb, best, pt)
                     if val < best:
                         best = val
                         best_obs = o
                         best_tri = t
                         best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
+                continue
+            l_node = node_first[node]
+            bl = _box_bound(la, lb, node_box[l_node], best)
+            br = _box_bound(la, lb, node_box[l_node + 1], best)
+            # push the farther child first so that the nearer one is expanded first
+            if bl <= br:
+                if br < best:
+                    stack[sp] = l_node + 1
+                    sp += 1
+                if bl < best:
+                    stack[sp] = l_node
+                    sp += 1
             else:
-                l_node = node_left[node]
-                r_node = node_right[node]
-                bl = _box_dist(la[0], la[1], la[2], node_lo[l_node], node_hi[l_node]) + _box_dist(
-                    lb[0], lb[1], lb[2], node_lo[l_node], node_hi[l_node]
-                )
-                br = _box_dist(la[0], la[1], la[2], node_lo[r_node], node_hi[r_node]) + _box_dist(
-                    lb[0], lb[1], lb[2], node_lo[r_node], node_hi[r_node]
-                )
-                # push the farther child first so the nearer one is expanded first
-                if bl <= br:
-                    if br < best:
-                        stack[sp] = r_node
-                        sp += 1
-                    if bl < best:
-                        stack[sp] = l_node
-                        sp += 1
-                else:
-                    if bl < best:
-                        stack[sp] = l_node
-                        sp += 1
-                    if br < best:
-                        stack[sp] = r_node
-                        sp += 1
+                if bl < best:
+                    stack[sp] = l_node
+                    sp += 1
+                if br < best:
+                    stack[sp] = l_node + 1
+                    sp += 1
     if best_obs >= 0:
         T = Ts_world_obs[best_obs]
         for r in range(3):
@@ -407,11 +449,8 @@ class ObstacleSet:
     root: NDArray[np.int64]
     tri_offset: NDArray[np.int64]
     tris: FloatArray
-    node_lo: FloatArray
-    node_hi: FloatArray
-    node_left: NDArray[np.int64]
-    node_right: NDArray[np.int64]
-    node_start: NDArray[np.int64]
+    node_box: FloatArray
+    node_first: NDArray[np.int64]
     node_count: NDArray[np.int64]
 
     @staticmethod
@@ -421,21 +460,18 @@ class ObstacleSet:
         Ts_world_obs: ArrayLike,
     ) -> ObstacleSet:
         Ts = np.asarray(Ts_world_obs, dtype=np.float64).reshape(len(bvhs), 4, 4)
-        roots, offsets = [], []
+        roots, offsets, firsts = [], [], []
         node_base = tri_base = 0
         for b in bvhs:
             roots.append(node_base)
             offsets.append(tri_base)
-            node_base += len(b.node_lo)
+            # inner nodes point at children: shift them into the concatenated node array;
+            # leaves point at triangles, shifted at query time by the obstacle's offset
+            firsts.append(np.where(b.node_count == 0, b.node_first + node_base, b.node_first))
+            node_base += len(b.node_box)
             tri_base += b.n_triangles
 
-        def cat(attr: str, shift: bool = False, dtype=np.float64, shape=(0,)):
-            parts = []
-            for b, r in zip(bvhs, roots):
-                a = getattr(b, attr)
-                if shift:
-                    a = np.where(a >= 0, a + r, -1)
-                parts.append(a)
+        def cat(parts: list, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
             return (
                 np.ascontiguousarray(np.concatenate(parts))
                 if parts
@@ -452,13 +488,10 @@ class ObstacleSet:
             active=np.ones(len(bvhs), dtype=np.bool_),
             root=np.array(roots, dtype=np.int64),
             tri_offset=np.array(offsets, dtype=np.int64),
-            tris=cat("triangles", shape=(0, 3, 3)),
-            node_lo=cat("node_lo", shape=(0, 3)),
-            node_hi=cat("node_hi", shape=(0, 3)),
-            node_left=cat("node_left", True, np.int64),
-            node_right=cat("node_right", True, np.int64),
-            node_start=cat("node_start", dtype=np.int64),
-            node_count=cat("node_count", dtype=np.int64),
+            tris=cat([b.triangles for b in bvhs], (0, 3, 3)),
+            node_box=cat([b.node_box for b in bvhs], (0, 6)),
+            node_first=cat(firsts, (0,), np.int64),
+            node_count=cat([b.node_count for b in bvhs], (0,), np.int64),
         )
 
     def __len__(self) -> int:
@@ -492,13 +525,14 @@ class ObstacleSet:
             self.root,
             self.tri_offset,
             self.tris,
-            self.node_lo,
-            self.node_hi,
-            self.node_left,
-            self.node_right,
-            self.node_start,
+            self.node_box,
+            self.node_first,
             self.node_count,
         )
+
+    def scratch(self) -> NDArray[np.int64]:
+        """A scratch buffer for :func:`min_focal_sum_nb` (one per thread)."""
+        return np.empty(STACK_SIZE + len(self), dtype=np.int64)
 
     def world_triangles(self, obstacle: int) -> FloatArray:
         """``(n, 3, 3)`` triangles of one obstacle in the world frame."""
@@ -516,7 +550,7 @@ class ObstacleSet:
         A = np.ascontiguousarray(A, dtype=np.float64)
         B = np.ascontiguousarray(B, dtype=np.float64)
         pt = np.empty(3)
-        val, o, t = min_focal_sum_nb(A, B, *self.kernel_args(), pt)  # type: ignore[call-arg]
+        val, o, t = min_focal_sum_nb(A, B, *self.kernel_args(), -1, -1, self.scratch(), pt)  # type: ignore[call-arg]
         face = int(self.bvhs[o].face_index[t - self.tri_offset[o]]) if o >= 0 else -1
         return float(val), pt, int(o), face
 

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from ff3d import transforms as tf
 from ff3d.data import robot_urdf
 from ff3d.field import force_magnitude, force_magnitude_nb
-from ff3d.geometry import min_focal_sum_nb, triangles_min_focal_sum
+from ff3d.geometry import STACK_SIZE, min_focal_sum_nb, triangles_min_focal_sum
 from ff3d.ik import IK_OK, IKError, IKSolver, ik_nearest_nb
 from ff3d.path import PlannedPath, build_path
 from ff3d.robot import Robot, fk_chain_nb, load_robot
@@ -244,11 +244,8 @@ def run_steps_nb(
     root,
     tri_offset,
     tris,
-    node_lo,
-    node_hi,
-    node_left,
-    node_right,
-    node_start,
+    node_box,
+    node_first,
     node_count,
     spots,
     R_plan,
@@ -291,6 +288,9 @@ def run_steps_nb(
     rxF = np.empty(3)
     w = np.empty(3)
     prev_p1 = np.zeros((n_f, 3))
+    hint_obs = np.full(n_f, -1, dtype=np.int64)
+    hint_tri = np.full(n_f, -1, dtype=np.int64)
+    scratch = np.empty(STACK_SIZE + Ts_obs_world.shape[0], dtype=np.int64)
     for k in range(n_steps):
         if k > 0:
             # eq. 18 on SO(3), after the plan's own rotation over the step
@@ -341,7 +341,8 @@ def run_steps_nb(
                 _apply(Ts[f_link[f]], f_p1[f], P1)
                 _apply(Ts[f_link[f]], f_p2[f], P2)
             L = math.sqrt((P2[0] - P1[0]) ** 2 + (P2[1] - P1[1]) ** 2 + (P2[2] - P1[2]) ** 2)
-            val, o, _t = min_focal_sum_nb(
+            # warm start: last step's best triangle of this field bounds the search
+            val, o, t = min_focal_sum_nb(
                 P1,
                 P2,
                 Ts_obs_world,
@@ -350,14 +351,16 @@ def run_steps_nb(
                 root,
                 tri_offset,
                 tris,
-                node_lo,
-                node_hi,
-                node_left,
-                node_right,
-                node_start,
+                node_box,
+                node_first,
                 node_count,
+                hint_obs[f],
+                hint_tri[f],
+                scratch,
                 pt,
             )
+            hint_obs[f] = o
+            hint_tri[f] = t
             cx = val / L
             er = f_er[f]
             if f_speed_mode[f]:
