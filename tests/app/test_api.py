@@ -706,3 +706,23 @@ def test_worker_turns_an_unexpected_error_into_a_500_result(
     assert "ZeroDivisionError" in body["detail"][0]["msg"] and "Traceback" not in r.body.decode()
     monkeypatch.undo()
     assert plan_item({"scene": SCENE, "summary_only": True}, PlanLimits()).status_code == 200
+
+
+def test_a_dead_worker_is_replaced() -> None:
+    import os
+    import signal
+
+    with TestClient(create_api(ApiSettings(workers=1))) as c:
+        body = {"scene": SCENE, "summary_only": True, "verify": False}
+        assert post_plan(c, body).status_code == 200
+        pool = c.app.state.pool  # type: ignore[attr-defined]
+        (pid,) = pool._executor._processes
+        os.kill(pid, signal.SIGKILL)
+        codes = []
+        while not codes or codes[-1] != 200:
+            r = post_plan(c, body)
+            codes.append(r.status_code)
+            if r.status_code != 200:  # the plans caught by the death: a clear 500 each
+                assert r.status_code == 500 and "worker died" in detail(r)[0]["msg"]
+            assert len(codes) < 5, codes
+        assert pid not in pool._executor._processes
