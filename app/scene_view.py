@@ -1,5 +1,5 @@
 """The editable scene in the 3D view: obstacle meshes (work surfaces marked), the
-waypoints with their numbers and the straight path between them, and the two gizmos
+waypoints (the selected one numbered) and the straight path between them, and the two gizmos
 (one on the selected obstacle, one on the selected waypoint).
 
 :meth:`SceneView.update` draws a scene by difference with what is drawn: a moved
@@ -52,7 +52,7 @@ class SceneView:
         self.server = server
         self._lock = threading.RLock()
         self._drawn: dict[str, _Drawn] = {}
-        self._labels: list[viser.LabelHandle] = []
+        self.selected_label: viser.LabelHandle | None = None
         self.markers: viser.BatchedMeshHandle | None = None
         self.preview: viser.LineSegmentsHandle | None = None
         self.obstacle_gizmo = server.scene.add_transform_controls(
@@ -104,8 +104,10 @@ class SceneView:
                     mesh.vertices,
                     mesh.faces,
                     color=color,
-                    flat_shading=False,
-                    side="double",
+                    # large surfaces with shadows cost a software renderer (and a weak
+                    # GPU) most of its frame time; the scene reads well without them
+                    cast_shadow=False,
+                    receive_shadow=False,
                 )
                 label = None
                 if o.work_surface:
@@ -152,13 +154,18 @@ class SceneView:
             else:
                 self.markers.batched_positions = P.astype(np.float32)
                 self.markers.batched_colors = colors
-        while len(self._labels) > n:
-            self._labels.pop().remove()
-        while len(self._labels) < n:
-            i = len(self._labels)
-            self._labels.append(self.server.scene.add_label(f"/path/labels/w{i}", str(i + 1)))
-        for i, lab in enumerate(self._labels):
-            lab.position = P[i].copy()
+        # one label, on the selected waypoint: text labels are costly to render (a
+        # dozen of them halve a software renderer's frame rate)
+        if selected is not None and 0 <= selected < n:
+            if self.selected_label is None:
+                self.selected_label = self.server.scene.add_label(
+                    "/path/selected_label", str(selected + 1), position=P[selected]
+                )
+            self.selected_label.text = str(selected + 1)
+            self.selected_label.position = P[selected].copy()
+            self.selected_label.visible = True
+        elif self.selected_label is not None:
+            self.selected_label.visible = False
         if n >= 2:
             segs = np.stack([P[:-1], P[1:]], axis=1)
             if self.preview is None:

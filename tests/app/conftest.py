@@ -2,14 +2,12 @@
 that drive it the way a browser does.
 
 Gizmo drags go through viser's own handler for the client's transform-controls messages
-(``SceneApi._handle_transform_controls_*``, run on viser's event loop), so the handle's
-pose is updated and the registered callbacks are dispatched exactly as for a browser.
-That is viser-internal API; ``viser<1.2`` is pinned in pyproject.
+(:func:`app.measure.send_gizmo`), so the handle's pose is updated and the registered
+callbacks are dispatched exactly as for a browser.
 """
 
 from __future__ import annotations
 
-import asyncio
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -17,8 +15,8 @@ from typing import Any
 import numpy as np
 import pytest
 import viser
-from viser import _messages
 
+from app.measure import send_gizmo
 from app.viewer import AppHandle, start_app
 from ff3d.data import list_scenes
 
@@ -49,25 +47,8 @@ def drag(
 ) -> None:
     """Drag a gizmo to a pose as a browser would (messages into viser's handlers), and
     wait until the app has applied the events."""
-    server = h.server
-    api = server.scene
-    name = handle.name
-    q = tuple(map(float, handle.wxyz if wxyz is None else wxyz))
-    p = tuple(map(float, position))
     for phase in phases:
-        if phase == "start":
-            coro = api._handle_transform_controls_drag_start(
-                0, _messages.TransformControlsDragStartMessage(name=name)
-            )
-        elif phase == "update":
-            coro = api._handle_transform_controls_updates(
-                0, _messages.TransformControlsUpdateMessage(name=name, wxyz=q, position=p)
-            )
-        else:
-            coro = api._handle_transform_controls_drag_end(
-                0, _messages.TransformControlsDragEndMessage(name=name)
-            )
-        asyncio.run_coroutine_threadsafe(coro, server.get_event_loop()).result(timeout=10)  # type: ignore[arg-type]
+        send_gizmo(h.server, handle, phase, position=position, wxyz=wxyz)
     h.app.wait_gizmo_events()
 
 

@@ -1,0 +1,229 @@
+"""Measuring the app (for ``ff3d bench`` and ``benchmarks/``; no test asserts a time).
+
+- **Drag to plan drawn**: an obstacle's gizmo moved through viser's own handler for a
+  browser's transform-controls message (as a browser's drag arrives), timed from just
+  before the message to the moment the re-planned trajectory's handles are updated
+  (``ViewerApp.drawn_at``); and on to the exact verification's result.
+- **Bytes per second per client** during playback and **server memory** with three
+  clients: three tabs of a real headless Chromium (Debian's, driven by Playwright) on
+  the app, the websocket frames each receives counted through Playwright, and the server process's resident memory read from ``/proc``.
+
+Gizmo messages go through viser-internal handlers (``SceneApi._handle_transform_
+controls_*``); ``viser<1.2`` is pinned in pyproject.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+from viser import _messages
+from viser.infra import ClientId
+
+from app.viewer import AppHandle, start_app
+
+CHROMIUM = Path("/usr/bin/chromium")
+#: Flags measured to work headless on this kind of machine (VISER-NOTES).
+CHROMIUM_FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]
+
+#: the client id the injected gizmo messages carry (the handlers do not look it up)
+CLIENT = ClientId(0)
+
+
+def send_gizmo(
+    server: viser.ViserServer,
+    handle: viser.TransformControlsHandle,
+    phase: str,
+    position: Any = None,
+    wxyz: Any = None,
+) -> None:
+    """Deliver one transform-controls message (``start``, ``update`` or ``end``) for
+    ``handle`` into viser's handler on its event loop, as a browser's drag does; the
+    handle's pose is updated and its callbacks dispatched by viser itself."""
+    api = server.scene
+    name = handle.name
+    if phase == "start":
+        coro = api._handle_transform_controls_drag_start(
+            CLIENT, _messages.TransformControlsDragStartMessage(name=name)
+        )
+    elif phase == "update":
+        q = np.asarray(handle.wxyz if wxyz is None else wxyz, dtype=np.float64)
+        p = np.asarray(handle.position if position is None else position, dtype=np.float64)
+        coro = api._handle_transform_controls_updates(
+            CLIENT,
+            _messages.TransformControlsUpdateMessage(
+                name=name,
+                wxyz=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+                position=(float(p[0]), float(p[1]), float(p[2])),
+            ),
+        )
+    elif phase == "end":
+        coro = api._handle_transform_controls_drag_end(
+            CLIENT, _messages.TransformControlsDragEndMessage(name=name)
+        )
+    else:
+        raise ValueError(f"phase must be start, update or end, not {phase!r}")
+    asyncio.run_coroutine_threadsafe(coro, server.get_event_loop()).result(timeout=10)  # type: ignore[arg-type]
+
+
+def rss_mib() -> float:
+    """This process's resident memory (MiB), from ``/proc/self/status``."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def _percentile(xs: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(xs), q))
+
+
+def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str, Any]:
+    """Median time from a gizmo update of ``obstacle`` to its plan drawn, and to its
+    exact verification, over ``n`` moves of ±1 cm during one drag."""
+    app = h.app
+    app.select_obstacle(obstacle)
+    gizmo = app.view.obstacle_gizmo
+    p0 = np.array(gizmo.position, dtype=np.float64)
+    drawn: list[float] = []
+    verified: list[float] = []
+    send_gizmo(h.server, gizmo, "start")
+    app.wait_gizmo_events()
+    try:
+        for i in range(n):
+            p = p0 + np.array([0.01 if i % 2 == 0 else -0.01, 0.0, 0.0])
+            t0 = time.perf_counter()
+            send_gizmo(h.server, gizmo, "update", position=p)
+            app.wait_gizmo_events()
+            gen = h.session.generation
+            app.wait_drawn(gen)
+            drawn.append((app.drawn_at[gen] - t0) * 1e3)
+            h.session.wait(gen, what="verify")
+            verified.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        send_gizmo(h.server, gizmo, "end")
+        app.wait_gizmo_events()
+    return {
+        "drag_to_plan_ms": statistics.median(drawn),
+        "drag_to_plan_ms_p90": _percentile(drawn, 90),
+        "drag_to_verified_ms": statistics.median(verified),
+        "drag_samples": n,
+    }
+
+
+def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[str, Any]:
+    """Bytes per second each of ``n_clients`` Chromium tabs receives over the websocket
+    while the plan plays, and the server's memory before and with them."""
+    if not CHROMIUM.exists():
+        return {"clients_error": "no /usr/bin/chromium (apt-get install -y chromium)"}
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        return {"clients_error": "playwright not installed (pip install -e '.[test]')"}
+    app = h.app
+    app.playback.pause()
+    rss_before = rss_mib()
+    counts = [0] * n_clients
+    counting = [False]
+
+    def counter(i: int) -> Any:
+        def on_frame(payload: str | bytes) -> None:
+            if counting[0]:
+                counts[i] += len(payload)  # viser's frames are binary: bytes as sent
+
+        return on_frame
+
+    def watcher(i: int) -> Any:
+        def on_websocket(ws: Any) -> None:
+            ws.on("framereceived", counter(i))
+
+        return on_websocket
+
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            profile, executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS,
+            viewport={"width": 1280, "height": 800},
+        )  # fmt: skip
+        try:
+            pages = []
+            for i in range(n_clients):
+                page = ctx.new_page()
+                page.on("websocket", watcher(i))
+                page.goto(h.url)
+                pages.append(page)
+            # Playwright delivers its events only while it is called: wait in it
+            pump = pages[0].wait_for_timeout
+            deadline = time.monotonic() + 90
+            while len(h.server.get_clients()) < n_clients:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"{n_clients} tabs did not connect within 90 s")
+                pump(100)
+            pump(3000)  # the initial scene sent to every tab
+            rss_idle = rss_mib()
+            app.playback.seek(0.0)
+            app.playback.play()
+            counting[0] = True
+            t0 = time.perf_counter()
+            pump(seconds * 1e3)
+            elapsed = time.perf_counter() - t0
+            counting[0] = False
+            rss_playing = rss_mib()
+            app.playback.pause()
+        finally:
+            ctx.close()
+    rates = [c / elapsed for c in counts]
+    return {
+        "clients": n_clients,
+        "playback_speed": app.playback.speed,
+        "bytes_per_s_per_client": statistics.median(rates),
+        "bytes_per_s_per_client_max": max(rates),
+        "server_rss_mib_no_client": rss_before,
+        "server_rss_mib_3_clients": max(rss_idle, rss_playing),
+    }
+
+
+def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
+    """The app's numbers for ``ff3d bench``: drag-to-plan latency on case 1 and, with
+    Chromium, bytes per second per client and server memory with three clients."""
+    h = start_app("case1_ceiling", port=0)
+    try:
+        h.app.wait_drawn()
+        h.session.wait(what="verify")
+        out = measure_drag(h, 6 if quick else 20)
+        if browser:
+            out.update(measure_clients(h, 4.0 if quick else 10.0))
+        return out
+    finally:
+        h.stop()
+
+
+def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--no-browser", action="store_true")
+    a = ap.parse_args()
+    r = measure_app(quick=a.quick, browser=not a.no_browser)
+    for k, v in r.items():
+        print(f"{k:28} {v:.1f}" if isinstance(v, float) else f"{k:28} {v}")
+
+
+if __name__ == "__main__":
+    main()
