@@ -115,7 +115,7 @@ def _field_loop_nb(
 
 
 def _field_loop(foci, args, scratch):
-    return _field_loop_nb(foci, *args, scratch)
+    return _field_loop_nb(foci, *args, scratch)  # type: ignore[call-arg]
 
 
 def field_vs_fcl(traj, prep, repeats: int) -> tuple[float, float]:

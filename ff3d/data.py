@@ -88,7 +88,13 @@ SCENE_SUFFIXES = (".yaml", ".yml", ".json")
 
 def list_scenes() -> list[str]:
     """Names (file stems) of the scene files in ``scenes/``."""
-    return sorted({p.stem for p in scenes_dir().iterdir() if p.suffix.lower() in SCENE_SUFFIXES and p.is_file()})
+    return sorted(
+        {
+            p.stem
+            for p in scenes_dir().iterdir()
+            if p.suffix.lower() in SCENE_SUFFIXES and p.is_file()
+        }
+    )
 
 
 def scene_file(name: str) -> Path:
@@ -106,4 +112,6 @@ def scene_file(name: str) -> Path:
         except DataPathError as e:
             if "outside" in str(e) or "absolute" in str(e) or "invalid" in str(e):
                 raise
-    raise DataPathError(f"scene {name!r}: no such scene in scenes/ (scenes: {', '.join(list_scenes())})")
+    raise DataPathError(
+        f"scene {name!r}: no such scene in scenes/ (scenes: {', '.join(list_scenes())})"
+    )

@@ -98,15 +98,21 @@ class PlannedPath:
         a, b = self.points[:-1], self.points[1:]
         ab = b - a
         L2 = np.einsum("ij,ij->i", ab, ab)
+        inv = 1.0 / np.where(L2 > 0, L2, 1.0)
         out_s = np.empty(len(P))
         out_d = np.empty(len(P))
-        for k, p in enumerate(P):
-            t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-            q = a + t[:, None] * ab
-            d = np.linalg.norm(q - p, axis=1)
-            j = int(np.argmin(d))
-            out_s[k] = self.s[j] + t[j] * math.sqrt(L2[j])
-            out_d[k] = d[j]
+        # blocks of points against every segment: about 2**20 pairs at a time
+        block = max(1, (1 << 20) // max(len(a), 1))
+        rows = np.arange(min(block, len(P)))
+        for k0 in range(0, len(P), block):
+            p = P[k0 : k0 + block]
+            ap = p[:, None, :] - a[None, :, :]  # (n, m, 3)
+            t = np.clip(np.einsum("nmj,mj->nm", ap, ab) * inv, 0.0, 1.0)
+            d2 = np.einsum("nmj,nmj->nm", ap - t[..., None] * ab, ap - t[..., None] * ab)
+            j = np.argmin(d2, axis=1)
+            r = rows[: len(p)]
+            out_s[k0 : k0 + len(p)] = self.s[j] + t[r, j] * np.sqrt(L2[j])
+            out_d[k0 : k0 + len(p)] = np.sqrt(d2[r, j])
         return out_s, out_d
 
     def nearest_waypoint(self, s: float) -> int:

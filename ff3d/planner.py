@@ -17,6 +17,7 @@ and says why; nothing is invented.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -143,15 +144,19 @@ class Trajectory:
             v[1:] = np.linalg.norm(np.diff(self.nozzle, axis=0), axis=1) / np.diff(self.time)
         return v
 
+    @functools.cached_property
+    def _spot_projection(self) -> tuple[FloatArray, FloatArray]:
+        return self.path.project(self.spot)
+
     def spot_speed(self) -> FloatArray:
         """Spot speed along the path, measured independently: each spot projected onto the
         path polyline, arc-length differences over dt (m/s, T-1 values)."""
-        s, _ = self.path.project(self.spot)
+        s, _ = self._spot_projection
         return np.diff(s) / np.diff(self.time) if self.n_steps > 1 else np.zeros(0)
 
     def spot_path_error(self) -> FloatArray:
         """Distance of each spot from the path polyline (m)."""
-        return self.path.project(self.spot)[1]
+        return self._spot_projection[1]
 
     def joint_speed(self) -> FloatArray:
         """(T-1, 6) joint speeds, rad/s."""
