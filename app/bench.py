@@ -297,11 +297,18 @@ def _load_benchmark_module(name: str):
 
 
 def bench_app(quick: bool) -> dict[str, Any]:
-    try:
-        from app import measure  # the app's own measuring code
-    except ImportError as e:
-        return {"error": f"app measurement unavailable: {e}"}
-    return measure.measure_app(quick=quick)
+    """The app's numbers (:mod:`app.measure`), in a process of their own so that its
+    memory is the app's alone."""
+    import subprocess
+
+    cmd = [sys.executable, "-m", "app.measure", "--json"] + (["--quick"] if quick else [])
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode != 0 or not lines:
+        tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"error": f"app measurement failed (exit {p.returncode}): {tail}"}
+    out: dict[str, Any] = json.loads(lines[-1])
+    return out
 
 
 def bench_rest(quick: bool) -> dict[str, Any]:
@@ -331,7 +338,9 @@ def run(quick: bool = False) -> dict[str, Any]:
     print("bench: REST API ...", file=sys.stderr, flush=True)
     rest = bench_rest(quick)
     result["rest"] = rest
-    result["rest_plan_ms"] = rest.get("rest_plan_ms")
+    plan_ms = rest.get("rest_plan_ms") or {}
+    result["rest_plan_ms"] = plan_ms.get("summary", {}).get("median")
+    result["rest_plan_full_ms"] = plan_ms.get("full", {}).get("median")
     result["rest_batch_speedup"] = rest.get("rest_batch_speedup")
     return result
 
@@ -366,22 +375,37 @@ def table(r: dict[str, Any]) -> str:
             f"  {s['triangles']:>9,d} triangles  {s['step_us_median']:7.1f} us/step  x{s['step_us_median'] / first:.2f}   (plan differs by {s['max_joint_difference_rad']:.1e} rad)"
         )
     app = r.get("app", {})
-    lines += [
-        "",
-        "app: "
-        + (app["error"] if "error" in app else ", ".join(f"{k} {_fmt(v)}" for k, v in app.items())),
-    ]
-    rest = r.get("rest", {})
-    lines.append(
-        "REST: "
-        + (
-            rest["error"]
-            if "error" in rest
-            else ", ".join(
-                f"{k} {_fmt(v, digits=2)}" for k, v in rest.items() if not isinstance(v, dict)
-            )
+    lines.append("")
+    if "error" in app:
+        lines.append("app: " + app["error"])
+    else:
+        lines.append(
+            f"app (case 1): obstacle drag -> re-planned plan drawn {app['drag_to_plan_ms']:.0f} ms"
+            f" median (p90 {app['drag_to_plan_ms_p90']:.0f}), -> exactly verified "
+            f"{app['drag_to_verified_ms']:.0f} ms ({app['drag_samples']} drags)"
         )
-    )
+        if "clients_error" in app:
+            lines.append("  clients: " + app["clients_error"])
+        else:
+            lines.append(
+                f"  playback at x{app['playback_speed']:g}: {app['bytes_per_s_per_client'] / 1e3:.1f} kB/s"
+                f" per tab ({app['clients']} Chromium tabs); server memory "
+                f"{app['server_rss_mib_no_client']:.0f} MiB, {app['server_rss_mib_3_clients']:.0f} MiB"
+                f" with {app['clients']} tabs"
+            )
+    rest = r.get("rest", {})
+    if "error" in rest:
+        lines.append("REST: " + rest["error"])
+    else:
+        b = rest["rest_batch_s"]
+        n = rest["batch_size"]
+        lines += [
+            f"REST ({rest['workers']} workers, case 1 verified): POST /plan summary only "
+            f"{r['rest_plan_ms']:.0f} ms, full {r['rest_plan_full_ms']:.0f} ms (medians)",
+            f"  {n} plans: one POST /plans {b['parallel']:.2f} s, {n} POST /plan one after "
+            f"another {b['sequential']:.2f} s: throughput x{r['rest_batch_speedup']:.2f} "
+            f"(pool alone, all workers vs 1: x{rest['rest_pool_speedup']:.2f})",
+        ]
     return "\n".join(lines)
 
 

@@ -215,12 +215,17 @@ def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
 
 def main() -> None:
     import argparse
+    import json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="fewer samples, shorter playback")
+    ap.add_argument("--no-browser", action="store_true", help="the drag latency only")
+    ap.add_argument("--json", action="store_true", help="print the numbers as JSON")
     a = ap.parse_args()
     r = measure_app(quick=a.quick, browser=not a.no_browser)
+    if a.json:
+        print(json.dumps(r))
+        return
     for k, v in r.items():
         print(f"{k:28} {v:.1f}" if isinstance(v, float) else f"{k:28} {v}")
 
