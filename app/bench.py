@@ -345,14 +345,6 @@ def run(quick: bool = False) -> dict[str, Any]:
     return result
 
 
-def _fmt(x: Any, unit: str = "", digits: int = 1) -> str:
-    if x is None:
-        return "n/a"
-    if isinstance(x, float):
-        return f"{x:.{digits}f}{unit}"
-    return f"{x}{unit}"
-
-
 def table(r: dict[str, Any]) -> str:
     lines = ["ff3d bench" + (" (quick)" if r["quick"] else ""), ""]
     lines.append(

@@ -6,7 +6,8 @@
   (``ViewerApp.drawn_at``); and on to the exact verification's result.
 - **Bytes per second per client** during playback and **server memory** with three
   clients: three tabs of a real headless Chromium (Debian's, driven by Playwright) on
-  the app, the websocket frames each receives counted through Playwright, and the server process's resident memory read from ``/proc``.
+  the app, the websocket frames each receives counted through Playwright, and the
+  server process's resident memory read from ``/proc``.
 
 Gizmo messages go through viser-internal handlers (``SceneApi._handle_transform_
 controls_*``); ``viser<1.2`` is pinned in pyproject.
@@ -15,9 +16,11 @@ controls_*``); ``viser<1.2`` is pinned in pyproject.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import statistics
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +44,23 @@ CHROMIUM_FLAGS = [
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
 ]
+
+
+@contextlib.contextmanager
+def chromium() -> Iterator[Any]:
+    """A headless Debian Chromium (Playwright) context with a fresh, empty profile."""
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            profile, executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS,
+            viewport={"width": 1280, "height": 800},
+        )  # fmt: skip
+        try:
+            yield ctx
+        finally:
+            ctx.close()
+
 
 #: the client id the injected gizmo messages carry (the handlers do not look it up)
 CLIENT = ClientId(0)
@@ -133,7 +153,7 @@ def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[st
     if not CHROMIUM.exists():
         return {"clients_error": "no /usr/bin/chromium (apt-get install -y chromium)"}
     try:
-        from playwright.sync_api import sync_playwright
+        import playwright.sync_api  # noqa: F401
     except ImportError:
         return {"clients_error": "playwright not installed (pip install -e '.[test]')"}
     app = h.app
@@ -155,38 +175,31 @@ def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[st
 
         return on_websocket
 
-    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(
-            profile, executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS,
-            viewport={"width": 1280, "height": 800},
-        )  # fmt: skip
-        try:
-            pages = []
-            for i in range(n_clients):
-                page = ctx.new_page()
-                page.on("websocket", watcher(i))
-                page.goto(h.url)
-                pages.append(page)
-            # Playwright delivers its events only while it is called: wait in it
-            pump = pages[0].wait_for_timeout
-            deadline = time.monotonic() + 90
-            while len(h.server.get_clients()) < n_clients:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"{n_clients} tabs did not connect within 90 s")
-                pump(100)
-            pump(3000)  # the initial scene sent to every tab
-            rss_idle = rss_mib()
-            app.playback.seek(0.0)
-            app.playback.play()
-            counting[0] = True
-            t0 = time.perf_counter()
-            pump(seconds * 1e3)
-            elapsed = time.perf_counter() - t0
-            counting[0] = False
-            rss_playing = rss_mib()
-            app.playback.pause()
-        finally:
-            ctx.close()
+    with chromium() as ctx:
+        pages = []
+        for i in range(n_clients):
+            page = ctx.new_page()
+            page.on("websocket", watcher(i))
+            page.goto(h.url)
+            pages.append(page)
+        # Playwright delivers its events only while it is called: wait in it
+        pump = pages[0].wait_for_timeout
+        deadline = time.monotonic() + 90
+        while len(h.server.get_clients()) < n_clients:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{n_clients} tabs did not connect within 90 s")
+            pump(100)
+        pump(3000)  # the initial scene sent to every tab
+        rss_idle = rss_mib()
+        app.playback.seek(0.0)
+        app.playback.play()
+        counting[0] = True
+        t0 = time.perf_counter()
+        pump(seconds * 1e3)
+        elapsed = time.perf_counter() - t0
+        counting[0] = False
+        rss_playing = rss_mib()
+        app.playback.pause()
     rates = [c / elapsed for c in counts]
     return {
         "clients": n_clients,

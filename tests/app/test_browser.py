@@ -8,31 +8,16 @@ Screenshots go to ``artifacts/`` for a person to look at.
 from __future__ import annotations
 
 import io
-import tempfile
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from app.measure import CHROMIUM, chromium
 from app.viewer import AppHandle
 from ff3d import transforms as tf
 from tests.app.conftest import wait_until
-
-CHROMIUM = Path("/usr/bin/chromium")
-#: Flags measured to work headless on this kind of machine (docs: VISER-NOTES).
-CHROMIUM_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-]
 
 pytestmark = [
     pytest.mark.browser,
@@ -46,19 +31,9 @@ pytestmark = [
 @pytest.fixture
 def browser() -> Iterator[Any]:
     """A headless Chromium context with a fresh, empty profile."""
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with tempfile.TemporaryDirectory() as profile, sync_api.sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(
-            profile,
-            executable_path=str(CHROMIUM),
-            headless=True,
-            args=CHROMIUM_FLAGS,
-            viewport={"width": 1280, "height": 800},
-        )
-        try:
-            yield ctx
-        finally:
-            ctx.close()
+    pytest.importorskip("playwright.sync_api")
+    with chromium() as ctx:
+        yield ctx
 
 
 def open_page(ctx: Any, h: AppHandle, n_clients: int) -> Any:
