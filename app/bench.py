@@ -376,6 +376,12 @@ def table(r: dict[str, Any]) -> str:
             f" median (p90 {app['drag_to_plan_ms_p90']:.0f}), -> exactly verified "
             f"{app['drag_to_verified_ms']:.0f} ms ({app['drag_samples']} drags)"
         )
+        lines.append(
+            f"  a continuous drag at 20 Hz: {app['continuous_drag_plans_drawn']} of "
+            f"{app['continuous_drag_updates']} updates drawn (newer ones supersede), each "
+            f"{app['continuous_drag_to_plan_ms']:.0f} ms median after its update "
+            f"(p90 {app['continuous_drag_to_plan_ms_p90']:.0f})"
+        )
         if "clients_error" in app:
             lines.append("  clients: " + app["clients_error"])
         else:

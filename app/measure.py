@@ -116,7 +116,7 @@ def _percentile(xs: list[float], q: float) -> float:
 
 def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str, Any]:
     """Median time from a gizmo update of ``obstacle`` to its plan drawn, and to its
-    exact verification, over ``n`` moves of ±1 cm during one drag."""
+    exact verification, over ``n`` moves of 1 cm out and back during one drag."""
     app = h.app
     app.select_obstacle(obstacle)
     gizmo = app.view.obstacle_gizmo
@@ -127,7 +127,7 @@ def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str
     app.wait_gizmo_events()
     try:
         for i in range(n):
-            p = p0 + np.array([0.01 if i % 2 == 0 else -0.01, 0.0, 0.0])
+            p = p0 + np.array([0.01 if i % 2 == 0 else 0.0, 0.0, 0.0])  # out and back
             t0 = time.perf_counter()
             send_gizmo(h.server, gizmo, "update", position=p)
             app.wait_gizmo_events()
@@ -144,6 +144,47 @@ def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str
         "drag_to_plan_ms_p90": _percentile(drawn, 90),
         "drag_to_verified_ms": statistics.median(verified),
         "drag_samples": n,
+    }
+
+
+def measure_continuous_drag(
+    h: AppHandle, seconds: float, hz: float = 20.0, obstacle: str = "ventilator"
+) -> dict[str, Any]:
+    """A drag as a hand makes it: gizmo updates at ``hz`` for ``seconds`` without waiting
+    for plans (newer edits supersede older ones, the exact check of each drawn plan runs
+    beside). For every plan drawn, the time from its update to it drawn."""
+    app = h.app
+    app.select_obstacle(obstacle)
+    gizmo = app.view.obstacle_gizmo
+    p0 = np.array(gizmo.position, dtype=np.float64)
+    sent: dict[int, float] = {}
+    send_gizmo(h.server, gizmo, "start")
+    app.wait_gizmo_events()
+    n = int(seconds * hz)
+    half = max(n // 2, 1)
+    step = 0.10 / half
+    try:
+        t_start = time.perf_counter()
+        for i in range(n):
+            while time.perf_counter() < t_start + i / hz:
+                time.sleep(0.001)
+            # a sweep of 10 cm out and back, every update a new pose
+            x = step * (i + 1) if i < half else step * (n - i) - step / 2
+            t0 = time.perf_counter()
+            send_gizmo(h.server, gizmo, "update", position=p0 + [x, 0.0, 0.0])
+            app.wait_gizmo_events()
+            sent[h.session.generation] = t0
+        last = h.session.generation
+        app.wait_drawn(last)
+    finally:
+        send_gizmo(h.server, gizmo, "end")
+        app.wait_gizmo_events()
+    lat = [(app.drawn_at[g] - t) * 1e3 for g, t in sent.items() if g in app.drawn_at]
+    return {
+        "continuous_drag_updates": n,
+        "continuous_drag_plans_drawn": len(lat),
+        "continuous_drag_to_plan_ms": statistics.median(lat),
+        "continuous_drag_to_plan_ms_p90": _percentile(lat, 90),
     }
 
 
@@ -219,6 +260,7 @@ def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
         h.app.wait_drawn()
         h.session.wait(what="verify")
         out = measure_drag(h, 6 if quick else 20)
+        out.update(measure_continuous_drag(h, 3.0 if quick else 8.0))
         if browser:
             out.update(measure_clients(h, 4.0 if quick else 10.0))
         return out
