@@ -151,7 +151,10 @@ def camera_view(scene: Scene, distance: float = 2.1) -> tuple[np.ndarray, np.nda
 
 def summary_markdown(result: PlanResult | None, planning: bool) -> str:
     if result is None:
-        return "Planning…"
+        return (
+            "Planning… (the first plan after an install also compiles the planner: about "
+            "half a minute, once)"
+        )
     head = " *(re-planning…)*" if planning else ""
     if result.traj is None:
         return f"**No plan**{head}: {result.error}"
