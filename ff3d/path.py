@@ -108,7 +108,8 @@ class PlannedPath:
             p = P[k0 : k0 + block]
             ap = p[:, None, :] - a[None, :, :]  # (n, m, 3)
             t = np.clip(np.einsum("nmj,mj->nm", ap, ab) * inv, 0.0, 1.0)
-            d2 = np.einsum("nmj,nmj->nm", ap - t[..., None] * ab, ap - t[..., None] * ab)
+            off = ap - t[..., None] * ab  # from the nearest point of each segment
+            d2 = np.einsum("nmj,nmj->nm", off, off)
             j = np.argmin(d2, axis=1)
             r = rows[: len(p)]
             out_s[k0 : k0 + len(p)] = self.s[j] + t[r, j] * np.sqrt(L2[j])

@@ -119,3 +119,27 @@ def test_frame_from_direction_is_a_rotation() -> None:
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
         np.testing.assert_allclose(R[:, 2], np.array(d) / np.linalg.norm(d), atol=1e-12)
         assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_projection_matches_a_point_by_point_search() -> None:
+    """``project`` (blocks of points against every segment) equals a plain nearest-point
+    search per point and per segment, for points on, off and beyond a dense polyline."""
+    duct = _scene([[-0.5, 0.0, 2.25], [0.0, 0.25, 2.0]], surface="duct", follow_surface=True)
+    assert duct.path is not None
+    path = build_path(duct.path, SceneGeometry(duct))
+    assert len(path.points) > 20  # a dense polyline along the duct
+    rng = np.random.default_rng(3)
+    s = rng.uniform(-0.05, path.length_m + 0.05, 300)
+    P = path.sample(s)[0] + rng.normal(0.0, 0.03, (300, 3))
+    got_s, got_d = path.project(P)
+    a, b = path.points[:-1], path.points[1:]
+    for k, p in enumerate(P):
+        best = (math.inf, 0.0)
+        for j in range(len(a)):
+            ab = b[j] - a[j]
+            t = min(1.0, max(0.0, float(np.dot(p - a[j], ab) / np.dot(ab, ab))))
+            d = float(np.linalg.norm(a[j] + t * ab - p))
+            if d < best[0]:
+                best = (d, float(path.s[j] + t * np.linalg.norm(ab)))
+        assert got_d[k] == pytest.approx(best[0], abs=1e-12)
+        assert got_s[k] == pytest.approx(best[1], abs=1e-9)
