@@ -495,8 +495,16 @@ class ViewerApp:
         )
 
     def set_param(self, key: tuple[str, ...], label: str, change: Callable[[Scene], Scene]) -> int:
-        """A parameter edit, validated like a scene file; slider drags coalesce."""
-        return self.session.edit(change, f"set {label}", coalesce=("param", *key), validate=True)
+        """A parameter edit, validated like a scene file; slider drags coalesce. A refused
+        value puts the widgets back to the scene's values (and the error is raised)."""
+        try:
+            return self.session.edit(
+                change, f"set {label}", coalesce=("param", *key), validate=True
+            )
+        except Exception:
+            with self._lock:
+                self._sync_widgets(self.session.scene)
+            raise
 
     def handle_click(
         self, origin: Any, direction: Any, client: viser.ClientHandle | None = None

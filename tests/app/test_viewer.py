@@ -273,6 +273,7 @@ def test_a_parameter_change_replans(app: AppHandle) -> None:
     set_value(app.app.panels.dt_s, -0.5)
     assert "planner.dt" in app.app.panels.message.content
     assert app.session.scene is before
+    assert app.app.panels.dt_s.value == before.planner.dt_s  # the widget is put back
     # fields off: no force anywhere
     g = app.session.generation
     set_value(app.app.panels.fields_on, False)
