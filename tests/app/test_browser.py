@@ -123,5 +123,12 @@ def test_browser_connects_shows_robot_and_replans(app: AppHandle, browser: Any, 
     page2 = open_page(browser, h, 2)
     steps = f"{r.traj.n_steps} steps"
     page2.get_by_text(steps).first.wait_for(timeout=20_000)
+    # drawn, not still fading in: as much contrast as in the first tab (same scene and
+    # initial camera; a tab still fading in is a washed-out grey)
+    contrast = canvas_pixels(page).std()
+    wait_until(
+        lambda: canvas_pixels(page2).std() > 0.8 * contrast, timeout=30,
+        what="the second tab draws the scene",
+    )  # fmt: skip
     page2.screenshot(path=str(artifacts / "browser_3_second_tab.png"))
     assert len(h.server.get_clients()) == 2
