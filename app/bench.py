@@ -377,7 +377,7 @@ def table(r: dict[str, Any]) -> str:
             f"{app['drag_to_verified_ms']:.0f} ms ({app['drag_samples']} drags)"
         )
         lines.append(
-            f"  a continuous drag at 20 Hz: {app['continuous_drag_plans_drawn']} of "
+            f"  a continuous drag at {app['continuous_drag_hz']:g} Hz: {app['continuous_drag_plans_drawn']} of "
             f"{app['continuous_drag_updates']} updates drawn (newer ones supersede), each "
             f"{app['continuous_drag_to_plan_ms']:.0f} ms median after its update "
             f"(p90 {app['continuous_drag_to_plan_ms_p90']:.0f})"

@@ -114,18 +114,30 @@ def _percentile(xs: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(xs), q))
 
 
-def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str, Any]:
-    """Median time from a gizmo update of ``obstacle`` to its plan drawn, and to its
-    exact verification, over ``n`` moves of 1 cm out and back during one drag."""
+@contextlib.contextmanager
+def _dragging(h: AppHandle, obstacle: str) -> Iterator[tuple[Any, np.ndarray]]:
+    """Select ``obstacle`` and hold its gizmo as one drag (start ... end); yields the
+    gizmo and its starting position."""
     app = h.app
     app.select_obstacle(obstacle)
     gizmo = app.view.obstacle_gizmo
     p0 = np.array(gizmo.position, dtype=np.float64)
-    drawn: list[float] = []
-    verified: list[float] = []
     send_gizmo(h.server, gizmo, "start")
     app.wait_gizmo_events()
     try:
+        yield gizmo, p0
+    finally:
+        send_gizmo(h.server, gizmo, "end")
+        app.wait_gizmo_events()
+
+
+def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str, Any]:
+    """Median time from a gizmo update of ``obstacle`` to its plan drawn, and to its
+    exact verification, over ``n`` moves of 1 cm out and back during one drag."""
+    app = h.app
+    drawn: list[float] = []
+    verified: list[float] = []
+    with _dragging(h, obstacle) as (gizmo, p0):
         for i in range(n):
             p = p0 + np.array([0.01 if i % 2 == 0 else 0.0, 0.0, 0.0])  # out and back
             t0 = time.perf_counter()
@@ -136,9 +148,6 @@ def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str
             drawn.append((app.drawn_at[gen] - t0) * 1e3)
             h.session.wait(gen, what="verify")
             verified.append((time.perf_counter() - t0) * 1e3)
-    finally:
-        send_gizmo(h.server, gizmo, "end")
-        app.wait_gizmo_events()
     return {
         "drag_to_plan_ms": statistics.median(drawn),
         "drag_to_plan_ms_p90": _percentile(drawn, 90),
@@ -154,16 +163,11 @@ def measure_continuous_drag(
     for plans (newer edits supersede older ones, the exact check of each drawn plan runs
     beside). For every plan drawn, the time from its update to it drawn."""
     app = h.app
-    app.select_obstacle(obstacle)
-    gizmo = app.view.obstacle_gizmo
-    p0 = np.array(gizmo.position, dtype=np.float64)
     sent: dict[int, float] = {}
-    send_gizmo(h.server, gizmo, "start")
-    app.wait_gizmo_events()
     n = int(seconds * hz)
     half = max(n // 2, 1)
     step = 0.10 / half
-    try:
+    with _dragging(h, obstacle) as (gizmo, p0):
         t_start = time.perf_counter()
         for i in range(n):
             while time.perf_counter() < t_start + i / hz:
@@ -174,13 +178,10 @@ def measure_continuous_drag(
             send_gizmo(h.server, gizmo, "update", position=p0 + [x, 0.0, 0.0])
             app.wait_gizmo_events()
             sent[h.session.generation] = t0
-        last = h.session.generation
-        app.wait_drawn(last)
-    finally:
-        send_gizmo(h.server, gizmo, "end")
-        app.wait_gizmo_events()
+        app.wait_drawn(h.session.generation)
     lat = [(app.drawn_at[g] - t) * 1e3 for g, t in sent.items() if g in app.drawn_at]
     return {
+        "continuous_drag_hz": hz,
         "continuous_drag_updates": n,
         "continuous_drag_plans_drawn": len(lat),
         "continuous_drag_to_plan_ms": statistics.median(lat),
