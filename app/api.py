@@ -770,13 +770,14 @@ def _robots() -> RobotList:
 
 def _scenes() -> SceneList:
     from ff3d.data import list_scenes, scene_file
-    from ff3d.scene import SceneError, load_scene
+    from ff3d.errors import InputError
+    from ff3d.scene import load_scene
 
     out = []
     for name in list_scenes():
         try:
             s = load_scene(scene_file(name))
-        except (SceneError, ValueError) as e:
+        except InputError as e:
             out.append(
                 SceneInfo(
                     name=name,
@@ -802,13 +803,14 @@ def _scenes() -> SceneList:
 
 
 def _scene_doc(name: str) -> dict[str, Any]:
-    from ff3d.data import DataPathError, scene_file
-    from ff3d.scene import SceneError, load_scene, scene_to_dict
+    from ff3d.data import scene_file
+    from ff3d.errors import DataPathError, NotFound, SceneError
+    from ff3d.scene import load_scene, scene_to_dict
 
     try:
         path = scene_file(name)
     except DataPathError as e:
-        missing = "no such" in str(e)
+        missing = isinstance(e, NotFound)
         raise ApiError(
             404 if missing else 400,
             ["path", "name"],

@@ -25,8 +25,8 @@ from viser.extras import ViserUrdf
 from ff3d import transforms as tf
 from ff3d.data import robot_urdf
 from ff3d.field import ellipsoid
-from ff3d.planner import Trajectory
 from ff3d.scene import Scene
+from ff3d.trajectory import Trajectory
 from ff3d.transforms import FloatArray
 
 #: Steps per trail chunk: a chunk is sent once; only the growing one is resent.

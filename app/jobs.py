@@ -196,12 +196,13 @@ def _read_named_scene(name: str) -> tuple[dict[str, Any], str, Path]:
     """The document of a scene in ``scenes/``, its source label and folder."""
     import yaml
 
-    from ff3d.data import DataPathError, data_root, scene_file
+    from ff3d.data import data_root, scene_file
+    from ff3d.errors import DataPathError, NotFound
 
     try:
         path = scene_file(name)
     except DataPathError as e:
-        missing = "no such" in str(e)
+        missing = isinstance(e, NotFound)
         raise ItemError(
             404 if missing else 400,
             ["body", "scene"],
@@ -267,8 +268,9 @@ def _check_mesh_faces(scene: Any, limits: PlanLimits) -> None:
 def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
     from app.schemas import plan_json
     from ff3d.data import scenes_dir
-    from ff3d.planner import PlanError, plan, prepare
-    from ff3d.scene import SceneError, scene_from_dict
+    from ff3d.errors import PlanError, SceneError
+    from ff3d.planner import plan, prepare
+    from ff3d.scene import scene_from_dict
 
     scene_arg = request["scene"]
     if isinstance(scene_arg, str):

@@ -22,7 +22,7 @@ import numpy as np
 import viser
 import viser.uplot as up
 
-from ff3d.planner import Trajectory
+from ff3d.trajectory import Trajectory
 from ff3d.transforms import FloatArray
 
 #: Samples per chart at most (a plan's steps are bucketed down to this).

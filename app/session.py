@@ -25,23 +25,19 @@ import dataclasses
 import logging
 import threading
 import time
-import traceback
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from ff3d.data import DataPathError
-from ff3d.planner import PlanError, PreparedPlan, Trajectory, plan, prepare
-from ff3d.scene import Scene, SceneError, scene_from_dict, scene_to_dict
+from ff3d.errors import report
+from ff3d.planner import plan, prepare
+from ff3d.scene import Scene, scene_from_dict, scene_to_dict
+from ff3d.trajectory import PreparedPlan, Trajectory
 
 log = logging.getLogger(__name__)
 
 #: Undo history kept per session (edits; a drag counts once).
 MAX_UNDO = 200
-
-#: Errors that are the user's input, reported as they are (anything else is a bug:
-#: reported as "internal error" in the browser, with the traceback on the server).
-INPUT_ERRORS: tuple[type[BaseException], ...] = (SceneError, PlanError, DataPathError, ValueError)
 
 VerifyState = Literal["off", "pending", "done", "unavailable", "failed"]
 Listener = Callable[["PlanResult", str], None]
@@ -49,12 +45,9 @@ SceneListener = Callable[[Scene, int], None]
 
 
 def describe_error(e: BaseException) -> str:
-    """The message a user sees for an exception: input errors as they are, bugs as a
-    short note (their traceback goes to the server log)."""
-    if isinstance(e, INPUT_ERRORS):
-        return str(e)
-    log.error("internal error: %s", "".join(traceback.format_exception(e)))
-    return f"internal error ({type(e).__name__}: {e}); details are in the server log"
+    """The message a user sees for an exception (:func:`ff3d.errors.report`: input
+    errors as they are; a bug as a short note, its traceback in the server log)."""
+    return report(e, log)
 
 
 def validate_scene(scene: Scene) -> None:

@@ -51,9 +51,10 @@ from app.plots import Charts
 from app.scene_view import SceneView
 from app.session import PlanResult, Session, describe_error
 from ff3d import transforms as tf
-from ff3d.data import DataPathError, list_scenes, scene_file, scenes_dir
-from ff3d.planner import Trajectory
-from ff3d.scene import Scene, SceneError, load_scene, parse_scene_text, save_scene
+from ff3d.data import list_scenes, scene_file, scenes_dir
+from ff3d.errors import NotFound, SceneError
+from ff3d.scene import Scene, load_scene, parse_scene_text, save_scene
+from ff3d.trajectory import Trajectory
 
 DEFAULT_SCENE = "case1_ceiling"
 #: Time-slider updates per second while playing (the slider is a GUI message).
@@ -636,7 +637,7 @@ class ViewerApp:
 
     def open_case(self, name: str) -> int:
         if name not in list_scenes():
-            raise DataPathError(f"no scene {name!r} in scenes/")
+            raise NotFound(f"no scene {name!r} in scenes/")
         return self.open_scene(load_scene(scene_file(name)))
 
     def open_scene_bytes(self, filename: str, content: bytes) -> int:

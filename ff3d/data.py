@@ -12,11 +12,9 @@ import os
 from functools import cache
 from pathlib import Path
 
+from ff3d.errors import Escapes, NotFound
+
 _PACKAGE = Path(__file__).resolve().parent
-
-
-class DataPathError(ValueError):
-    """A file name that is missing or points outside the data folder it must stay in."""
 
 
 @cache
@@ -49,21 +47,22 @@ def resolve_inside(folder: Path, name: str | os.PathLike[str], what: str = "file
     """``folder / name`` resolved, refusing absolute names and ``..`` escapes.
 
     Raises:
-        DataPathError: if the name is absolute, leaves ``folder`` or does not exist.
+        Escapes: if the name is empty, absolute or leaves ``folder``.
+        NotFound: if nothing is there.
     """
     raw = str(name)
     if not raw or "\x00" in raw:
-        raise DataPathError(f"{what} {raw!r}: empty or invalid name")
+        raise Escapes(f"{what} {raw!r}: empty or invalid name")
     if Path(raw).is_absolute():
-        raise DataPathError(
+        raise Escapes(
             f"{what} {raw!r}: absolute paths are not allowed; name a file inside {folder.name}/"
         )
     root = folder.resolve()
     path = (root / raw).resolve()
     if path != root and root not in path.parents:
-        raise DataPathError(f"{what} {raw!r}: outside the {folder.name}/ folder")
+        raise Escapes(f"{what} {raw!r}: outside the {folder.name}/ folder")
     if not path.exists():
-        raise DataPathError(f"{what} {raw!r}: no such file in {folder.name}/")
+        raise NotFound(f"{what} {raw!r}: no such file in {folder.name}/")
     return path
 
 
@@ -74,7 +73,7 @@ def robot_urdf(name: str) -> Path:
         return folder
     urdfs = sorted(folder.glob("*.urdf"))
     if not urdfs:
-        raise DataPathError(f"robot {name!r}: no .urdf file in robots/{name}/")
+        raise NotFound(f"robot {name!r}: no .urdf file in robots/{name}/")
     return urdfs[0]
 
 
@@ -101,7 +100,7 @@ def scene_file(name: str) -> Path:
     """The scene file of a scene name in ``scenes/`` (``case1_ceiling`` or ``case1_ceiling.yaml``).
 
     Raises:
-        DataPathError: for an unknown name or one that leaves ``scenes/``.
+        NotFound: for an unknown name. Escapes: for one that leaves ``scenes/``.
     """
     folder = scenes_dir()
     if Path(name).suffix.lower() in SCENE_SUFFIXES:
@@ -109,9 +108,8 @@ def scene_file(name: str) -> Path:
     for suffix in SCENE_SUFFIXES:
         try:
             return resolve_inside(folder, name + suffix, "scene")
-        except DataPathError as e:
-            if "outside" in str(e) or "absolute" in str(e) or "invalid" in str(e):
-                raise
-    raise DataPathError(
+        except NotFound:
+            continue
+    raise NotFound(
         f"scene {name!r}: no such scene in scenes/ (scenes: {', '.join(list_scenes())})"
     )

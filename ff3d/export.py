@@ -32,7 +32,7 @@ from ff3d.stream import BRANCH_NAMES
 from ff3d.transforms import FloatArray
 
 if TYPE_CHECKING:
-    from ff3d.planner import Trajectory
+    from ff3d.trajectory import Trajectory
 
 PLAN_FORMAT = "ff3d-plan/1"
 

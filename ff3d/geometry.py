@@ -23,6 +23,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ff3d.errors import MeshError
 from ff3d.transforms import FloatArray
 
 #: Triangles per BVH leaf (2: a box face, or any quad, is one leaf with a tight box).
@@ -65,13 +66,13 @@ class MeshBVH:
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-            raise ValueError(
+            raise MeshError(
                 f"mesh: expected vertices (V, 3) and faces (F, 3), got {v.shape} and {f.shape}"
             )
         if not np.all(np.isfinite(v)):
-            raise ValueError("mesh: vertices contain NaN or infinite values")
+            raise MeshError("mesh: vertices contain NaN or infinite values")
         if f.min() < 0 or f.max() >= len(v):
-            raise ValueError(f"mesh: face indices outside 0..{len(v) - 1}")
+            raise MeshError(f"mesh: face indices outside 0..{len(v) - 1}")
         tris = np.ascontiguousarray(v[f])
         n = len(tris)
         max_nodes = 2 * n + 1  # a binary tree with at most n leaves

@@ -21,7 +21,15 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ff3d.robot import Robot, RobotModelError
+from ff3d.errors import (
+    IKError,
+    InvalidPoseError,
+    JointLimitError,
+    RobotModelError,
+    SingularError,
+    UnreachableError,
+)
+from ff3d.robot import Robot
 from ff3d.transforms import ORTHONORMAL_TOL, FloatArray
 
 #: Geometry tolerance for deriving OPW parameters from a URDF (m and unit vectors).
@@ -52,43 +60,6 @@ IK_REASONS = {
 
 class NotOPWError(RobotModelError):
     """The arm's joint geometry is not of the ortho-parallel, spherical-wrist class."""
-
-
-class IKError(ValueError):
-    """No usable IK solution. ``reason`` is one of :data:`IK_REASONS`' values."""
-
-    reason = "ik"
-
-
-class InvalidPoseError(IKError):
-    reason = "invalid pose"
-
-
-class UnreachableError(IKError):
-    """The wrist centre is outside the arm's workspace; ``distance_m`` says by how much."""
-
-    reason = "out of reach"
-
-    def __init__(self, message: str, distance_m: float):
-        super().__init__(message)
-        self.distance_m = distance_m
-
-
-class JointLimitError(IKError):
-    """Every solution breaks a joint limit; ``joint`` names the one nearest to fitting."""
-
-    reason = "joint limit"
-
-    def __init__(self, message: str, joint: str, value: float):
-        super().__init__(message)
-        self.joint = joint
-        self.value = value
-
-
-class SingularError(IKError):
-    """Infinitely many solutions and no previous configuration to choose by."""
-
-    reason = "singular"
 
 
 @dataclass(frozen=True)

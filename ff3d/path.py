@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ff3d import transforms as tf
-from ff3d.scene import WAYPOINT_SNAP_M, PathSpec, SceneError, SceneGeometry
+from ff3d.errors import SceneError
+from ff3d.scene import WAYPOINT_SNAP_M, PathSpec, SceneGeometry
 from ff3d.transforms import FloatArray
 
 

@@ -18,11 +18,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ff3d.errors import RobotModelError
 from ff3d.transforms import FloatArray, is_rotation
-
-
-class RobotModelError(ValueError):
-    """A URDF that cannot serve as a serial-chain arm model."""
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,8 @@ import trimesh
 import yaml
 
 from ff3d import transforms as tf
-from ff3d.data import DataPathError, resolve_inside, robot_urdf, scenes_dir
+from ff3d.data import resolve_inside, robot_urdf, scenes_dir
+from ff3d.errors import DataPathError, MeshError, SceneError
 from ff3d.geometry import MeshBVH, ObstacleSet
 from ff3d.transforms import FloatArray
 
@@ -42,17 +43,6 @@ WAYPOINT_SNAP_M = 2 * MM
 MAX_WAYPOINTS = 10_000
 MAX_STEPS = 1_000_000
 MESH_FORMATS = ("stl", "obj", "ply", "glb", "gltf", "off")
-
-
-class SceneError(ValueError):
-    """A scene that cannot be used; ``field`` is the dotted path of the bad field."""
-
-    def __init__(self, field: str, message: str, source: str | None = None):
-        self.field = field
-        self.message = message
-        self.source = source
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{field}: {message}" if field else f"{where}{message}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -856,9 +846,9 @@ def _mesh_cached(
                 else trimesh.load(data, force="mesh")
             )
         except Exception as e:  # trimesh raises many types for unreadable files
-            raise ValueError(f"cannot read the mesh: {e}") from None
+            raise MeshError(f"cannot read the mesh: {e}") from None
         if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-            raise ValueError("the file holds no triangles")
+            raise MeshError("the file holds no triangles")
         mesh = loaded.copy()
         mesh.apply_scale(spec["mesh_scale"])
     return mesh, MeshBVH.build(mesh.vertices, mesh.faces)
@@ -882,7 +872,7 @@ def obstacle_mesh(
         return _mesh_cached(
             spec.geometry_key(), spec_json, base_dir if spec.mesh_file else None, spec.mesh_data
         )
-    except (ValueError, DataPathError) as e:
+    except (MeshError, DataPathError) as e:
         raise SceneError(where or f"obstacle {spec.name!r}", str(e)) from None
 
 

@@ -52,7 +52,7 @@ from numpy.typing import NDArray
 from ff3d.transforms import FloatArray
 
 if TYPE_CHECKING:
-    from ff3d.planner import PreparedPlan, Trajectory
+    from ff3d.trajectory import PreparedPlan, Trajectory
 
 MM = 1e-3
 

@@ -10,7 +10,7 @@ def test_ff3d_imports_without_viser_fastapi_pydantic() -> None:
     code = (
         "import sys, importlib, pkgutil, ff3d\n"
         "for m in pkgutil.walk_packages(ff3d.__path__, 'ff3d.'):\n"
-        "    if m.name != 'ff3d.cli': importlib.import_module(m.name)\n"
+        "    importlib.import_module(m.name)\n"
         "bad = sorted(k for k in sys.modules if k.split('.')[0] in ('viser', 'fastapi', 'pydantic', 'uvicorn', 'starlette'))\n"
         "print(','.join(bad))\n"
     )

@@ -36,9 +36,10 @@ from ff3d.export import (
     write_plan_json,
     write_scene_glb,
 )
-from ff3d.planner import Trajectory, plan
+from ff3d.planner import plan
 from ff3d.scene import Scene, load_scene, scene_from_dict
 from ff3d.stream import BRANCH_NAMES
+from ff3d.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN_FORMAT_DOC = ROOT / "docs" / "plan-format.md"

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from ff3d.errors import SceneError
 from ff3d.path import build_path, frame_from_direction
-from ff3d.scene import SceneError, SceneGeometry, scene_from_dict
+from ff3d.scene import SceneGeometry, scene_from_dict
 
 V, DT = 0.03, 0.1
 

@@ -11,8 +11,9 @@ import pytest
 
 from ff3d import transforms as tf
 from ff3d.data import scene_file
+from ff3d.errors import SceneError
 from ff3d.planner import BRANCH_REPULSIVE, BRANCH_SPRING, plan, plan_reference, prepare
-from ff3d.scene import Scene, SceneError, load_scene, scene_from_dict
+from ff3d.scene import Scene, load_scene, scene_from_dict
 
 CASES = ["case1_ceiling", "case2_wall", "case3_ventilator"]
 V, DT = 0.03, 0.1

@@ -12,7 +12,8 @@ import yourdfpy
 
 from ff3d import transforms as tf
 from ff3d.data import robot_urdf, robots_dir
-from ff3d.robot import Robot, RobotModelError, fk_reference, load_robot
+from ff3d.errors import RobotModelError
+from ff3d.robot import Robot, fk_reference, load_robot
 
 MM = 1e-3
 DEG = math.pi / 180

@@ -19,9 +19,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ff3d import transforms as tf
-from ff3d.planner import PreparedPlan, Trajectory, plan, prepare
+from ff3d.planner import plan, prepare
 from ff3d.robot import CollisionShape
 from ff3d.scene import Scene, scene_from_dict
+from ff3d.trajectory import PreparedPlan, Trajectory
 from ff3d.verify import (
     STREAM_RADIUS_M,
     TOOL_RADIUS_M,

@@ -16,7 +16,7 @@ import pytest
 import trimesh
 import yaml
 
-from ff3d.cli import main
+from app.cli import main
 from ff3d.data import scene_file
 
 CASE1 = scene_file("case1_ceiling")
@@ -25,7 +25,7 @@ HAS_VERIFY = importlib.util.find_spec("ff3d.verify") is not None
 
 def _script() -> list[str]:
     exe = Path(sys.executable).parent / "ff3d"
-    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "ff3d.cli"]
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "app.cli"]
 
 
 def _scene_doc(**extra: Any) -> dict[str, Any]:
@@ -411,36 +411,6 @@ def test_bench_exit_code_is_passed_on(monkeypatch: pytest.MonkeyPatch) -> None:
     assert main(["bench", "--quick"]) == 3
 
 
-@pytest.mark.parametrize(
-    ("argv", "module"),
-    [
-        (["app"], "app.viewer"),
-        (["api"], "app.api"),
-        (["serve"], "app.serve"),
-        (["bench"], "app.bench"),
-    ],
-)
-def test_missing_face_is_a_clear_error(
-    argv: list[str],
-    module: str,
-    monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    monkeypatch.setitem(sys.modules, module, None)  # makes `import module` fail
-    rc, _, err = _run(capsys, *argv)
-    assert rc == 2
-    assert err.startswith("error: ") and "not available" in err and module in err
-    assert "Traceback" not in err
-
-
-def test_face_without_its_entry_point(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    monkeypatch.setitem(sys.modules, "app.api", types.ModuleType("app.api"))
-    rc, _, err = _run(capsys, "api")
-    assert rc == 2 and "has no run_api()" in err
-
-
 # ---------------------------------------------------------------------------------------
 # the installed console script
 
@@ -483,7 +453,7 @@ def test_module_entry_point(tmp_path: Path) -> None:
         [
             sys.executable,
             "-m",
-            "ff3d.cli",
+            "app.cli",
             "export-scene",
             "case1_ceiling",
             str(tmp_path / "s.glb"),

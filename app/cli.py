@@ -17,26 +17,27 @@ completed, even with collisions, which are reported), 1 a plan stopped by an IK 
 2 bad input (the message names the file and field) or a missing component.
 
 Imports are lazy: ``ff3d scenes`` and ``--help`` load no geometry or compiled code, and
-``app``, ``api``, ``serve`` and ``bench`` import their modules only when run.
+``app``, ``api``, ``serve`` and ``bench`` import their modules only when run. The
+command line is a face like the app and the API: it lives in ``app/`` and the engine
+never imports it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
-import importlib.util
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ff3d.data import DataPathError, list_scenes, scene_file
+from ff3d.data import list_scenes, scene_file
+from ff3d.errors import InputError, SceneError
 
 if TYPE_CHECKING:
-    from ff3d.planner import Trajectory
     from ff3d.scene import Scene
+    from ff3d.trajectory import Trajectory
 
 EXIT_OK = 0
 EXIT_IK_FAILURE = 1
@@ -47,15 +48,7 @@ DEFAULT_SCENE = "case1_ceiling"
 
 
 class CLIError(Exception):
-    """A message for stderr and exit code 2 (bad input, missing component)."""
-
-
-def _input_errors() -> tuple[type[BaseException], ...]:
-    from ff3d.planner import PlanError
-    from ff3d.robot import RobotModelError
-    from ff3d.scene import SceneError
-
-    return (SceneError, PlanError, DataPathError, RobotModelError)
+    """A message for stderr and exit code 2 (a file that cannot be written, say)."""
 
 
 def resolve_scene_path(arg: str) -> Path:
@@ -63,11 +56,9 @@ def resolve_scene_path(arg: str) -> Path:
     scene of that name in ``scenes/``.
 
     Raises:
-        DataPathError: an unknown scene name.
+        NotFound: an unknown scene name.
         SceneError: a path to a file that does not exist.
     """
-    from ff3d.scene import SceneError
-
     p = Path(arg)
     if p.is_file():
         return p
@@ -87,13 +78,6 @@ def read_scene(arg: str) -> Scene:
 # commands
 
 
-def _verification_available() -> bool:
-    try:
-        return importlib.util.find_spec("ff3d.verify") is not None
-    except (ImportError, ValueError):
-        return False
-
-
 def _plan(scene: Scene, verify: bool) -> Trajectory:
     from ff3d.planner import plan
 
@@ -107,13 +91,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.no_field:
         scene = scene.replace(planner=dataclasses.replace(scene.planner, fields=False))
     verify = not args.no_verify
-    if verify and not _verification_available():
-        print(
-            "warning: the exact verification (ff3d.verify) is not installed; "
-            "planned without it (clearance and collisions are not reported)",
-            file=sys.stderr,
-        )
-        verify = False
     traj = _plan(scene, verify)
     off = None
     if args.compare:
@@ -179,18 +156,6 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _component(module: str, attr: str, what: str) -> Callable[..., Any]:
-    """``module.attr``, imported now; a :class:`CLIError` if it is not there."""
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as e:
-        raise CLIError(f"{what} is not available: cannot import {module} ({e})") from None
-    fn = getattr(mod, attr, None)
-    if not callable(fn):
-        raise CLIError(f"{what} is not available: {module} has no {attr}()")
-    return fn  # type: ignore[no-any-return]
-
-
 def _check_scene_arg(arg: str) -> None:
     read_scene(arg)  # bad input exits 2 before a server starts
 
@@ -200,18 +165,21 @@ def _result(value: Any) -> int:
 
 
 def cmd_app(args: argparse.Namespace) -> int:
-    run_app = _component("app.viewer", "run_app", "the browser app")
+    from app.viewer import run_app
+
     _check_scene_arg(args.scene)
     return _result(run_app(scene=args.scene, host=args.host, port=args.port))
 
 
 def cmd_api(args: argparse.Namespace) -> int:
-    run_api = _component("app.api", "run_api", "the REST API")
+    from app.api import run_api
+
     return _result(run_api(host=args.host, port=args.port))
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    run_serve = _component("app.serve", "run_serve", "the app and API server")
+    from app.serve import run_serve
+
     _check_scene_arg(args.scene)
     return _result(
         run_serve(host=args.host, api_port=args.api_port, app_port=args.app_port, scene=args.scene)
@@ -219,7 +187,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    bench_main = _component("app.bench", "main", "the benchmark")
+    from app.bench import main as bench_main
+
     return _result(bench_main(quick=args.quick, json_path=args.json))
 
 
@@ -308,10 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
     try:
         return int(args.func(args))
-    except CLIError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except _input_errors() as e:
+    except (CLIError, InputError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
