@@ -1,4 +1,4 @@
-format: ff3d-scene/1
+format: ff3d-scene/2
 name: case1_ceiling
 description: >
   Paper case 1 (section 4.1): the robot, lifted under a ceiling, paints it along a
@@ -11,8 +11,8 @@ robot:
   base: {xyz: [0.0, -0.10, 1.95], rpy: [0, 0, 0]}   # on the lift platform
   tool: {xyz: [0, 0, 0], rpy: [0, 0, 0]}         # gun folded into the stream (as the paper)
   home: [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0]
-stream: {length: 0.30, spot_margin: 0.02}        # case 1 stream length not given: 300 mm
-planner: {speed: 0.03, dt: 0.1, km: 2.0, ksp: 2.0, moment_mode: switch, fields: true}
+stream: {length_m: 0.30, spot_margin_m: 0.02}        # case 1 stream length not given: 300 mm
+planner: {speed_mps: 0.03, dt_s: 0.1, km: 2.0, ksp: 2.0, moment_mode: switch, fields: true}
 obstacles:
   - name: ceiling
     box: {size: [3.0, 3.0, 0.2]}

@@ -1,4 +1,4 @@
-format: ff3d-scene/1
+format: ff3d-scene/2
 name: case2_wall
 description: >
   Paper case 2 (section 4.2): a vertical wall under the ceiling is painted with the
@@ -10,8 +10,8 @@ robot:
   base: {xyz: [0.095, 0.0, 2.215], rpy: [0, 0, 0]}   # on the lift platform
   tool: {xyz: [0, 0, 0], rpy: [0, 0, 0]}
   home: [0.0, 0.3, 1.3, 0.0, -0.1, 0.0]
-stream: {length: 0.40, spot_margin: 0.02}           # paper: 400 mm
-planner: {speed: 0.03, dt: 0.1, km: 2.0, ksp: 2.0, moment_mode: switch, fields: true}
+stream: {length_m: 0.40, spot_margin_m: 0.02}           # paper: 400 mm
+planner: {speed_mps: 0.03, dt_s: 0.1, km: 2.0, ksp: 2.0, moment_mode: switch, fields: true}
 obstacles:
   - name: wall
     box: {size: [0.2, 3.0, 2.0]}

@@ -1,4 +1,4 @@
-format: ff3d-scene/1
+format: ff3d-scene/2
 name: case3_ventilator
 description: >
   Paper case 3 (section 4.3): a hanging cylindrical ventilator (duct, 400 mm
@@ -11,8 +11,8 @@ robot:
   base: {xyz: [-0.42, 0.0, 2.065], rpy: [0, 0, 0]}   # on the lift platform
   tool: {xyz: [0, 0, 0], rpy: [0, 0, 0]}
   home: [0.0, 0.3, 1.3, 0.0, -0.1, 0.0]
-stream: {length: 0.35, spot_margin: 0.02}          # paper: 350 mm
-planner: {speed: 0.03, dt: 0.1, km: 2.0, ksp: 2.0, moment_mode: switch, fields: true}
+stream: {length_m: 0.35, spot_margin_m: 0.02}          # paper: 350 mm
+planner: {speed_mps: 0.03, dt_s: 0.1, km: 2.0, ksp: 2.0, moment_mode: switch, fields: true}
 obstacles:
   - name: ventilator
     cylinder: {radius: 0.20, length: 2.0, sections: 128}
@@ -34,7 +34,7 @@ obstacles:
 path:
   surface: ventilator
   follow_surface: true      # strokes and arcs on the duct's surface
-  spacing: 0.005
+  spacing_m: 0.005
   waypoints:
     - [0.418738, -0.2, 2.415476]
     - [0.418738, 0.2, 2.415476]

@@ -12,8 +12,11 @@ import trimesh
 import yaml
 
 from ff3d.data import scene_file
+from ff3d.errors import SceneError
 from ff3d.scene import (
-    SceneError,
+    FORMAT,
+    FORMAT_V1,
+    PARAMS,
     SceneGeometry,
     load_scene,
     parse_scene_text,
@@ -25,7 +28,7 @@ from ff3d.scene import (
 
 def _doc() -> dict:
     return {
-        "format": "ff3d-scene/1",
+        "format": "ff3d-scene/2",
         "name": "tiny",
         "robot": {"base": {"xyz": [0, 0, 2.0]}},
         "obstacles": [
@@ -52,12 +55,15 @@ def _error(doc: dict, tmp_path: Path | None = None) -> SceneError:
         (lambda d: d.update(colour=1), "colour", "unknown field"),
         (
             lambda d: (
-                d["planner"].update(dt=-0.1) if "planner" in d else d.update(planner={"dt": -0.1})
+                d["planner"].update(dt_s=-0.1)
+                if "planner" in d
+                else d.update(planner={"dt_s": -0.1})
             ),
-            "planner.dt",
+            "planner.dt_s",
             "must be > 0",
         ),
-        (lambda d: d.update(planner={"speed": float("nan")}), "planner.speed", "finite"),
+        (lambda d: d.update(planner={"speed_mps": float("nan")}), "planner.speed_mps", "finite"),
+        (lambda d: d.update(planner={"speed": 0.03}), "planner.speed", "'speed_mps' since"),
         (
             lambda d: d["obstacles"][0]["box"].update(size=[2, -2, 0.2]),
             "obstacles[0].box.size[1]",
@@ -114,8 +120,8 @@ def _error(doc: dict, tmp_path: Path | None = None) -> SceneError:
             "> 1",
         ),
         (
-            lambda d: d.update(stream={"length": 0.3, "spot_margin": 0.2}),
-            "stream.spot_margin",
+            lambda d: d.update(stream={"length_m": 0.3, "spot_margin_m": 0.2}),
+            "stream.spot_margin_m",
             "half the stream",
         ),
         (lambda d: d["robot"].update(urdf="../../etc"), "robot.urdf", "outside"),
@@ -137,9 +143,8 @@ def test_bad_fields_are_named(edit, field: str, words: str, tmp_path: Path) -> N
 
 def test_yaml_nan_and_bad_text(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
-    text = yaml.safe_dump(_doc()).replace("speed", "x")  # no-op, keeps a valid doc
-    f.write_text(text + "planner:\n  dt: .nan\n")
-    with pytest.raises(SceneError, match=r"planner\.dt: must be finite"):
+    f.write_text(yaml.safe_dump(_doc()) + "planner:\n  dt_s: .nan\n")
+    with pytest.raises(SceneError, match=r"planner\.dt_s: must be finite"):
         load_scene(f)
     f.write_text("name: [unclosed")
     with pytest.raises(SceneError, match="not valid YAML"):
@@ -225,3 +230,65 @@ def test_parse_scene_text_accepts_json_and_yaml() -> None:
 
     assert parse_scene_text(json.dumps(_doc())).name == "tiny"
     assert parse_scene_text(yaml.safe_dump(_doc())).name == "tiny"
+
+
+# ---------------------------------------------------------------------------------------
+# the parameter table and the first format
+
+
+def test_a_first_format_file_reads_as_the_same_scene() -> None:
+    old = _doc()
+    old["format"] = FORMAT_V1
+    old["planner"] = {"speed": 0.05, "dt": 0.02}
+    old["stream"] = {"length": 0.35, "spot_margin": 0.03}
+    old["fields"] = [{"name": "stream", "link": "stream", "kf": 50, "kp": 1.01, "er": 0.025,
+                      "er_mode": "speed", "v_max": 0.4}]  # fmt: skip
+    old["path"]["spacing"] = 0.004
+    new = copy.deepcopy(old)
+    new["format"] = FORMAT
+    new["planner"] = {"speed_mps": 0.05, "dt_s": 0.02}
+    new["stream"] = {"length_m": 0.35, "spot_margin_m": 0.03}
+    new["fields"][0]["v_max_mps"] = new["fields"][0].pop("v_max")
+    new["path"]["spacing_m"] = new["path"].pop("spacing")
+    a, b = scene_from_dict(old), scene_from_dict(new)
+    assert (a.planner, a.stream, a.fields, a.path) == (b.planner, b.stream, b.fields, b.path)
+    assert a.planner.speed_mps == 0.05 and a.stream.length_m == 0.35
+    assert a.fields[0].v_max_mps == 0.4 and a.path.spacing_m == 0.004
+    assert scene_to_dict(a)["format"] == FORMAT  # written in the current names
+
+
+def test_every_tunable_parameter_is_read_checked_and_written_by_its_row() -> None:
+    scene = scene_from_dict(_doc())
+    doc = scene_to_dict(scene)
+    for p in PARAMS:
+        section = doc["fields"][0] if p.group == "fields" else doc[p.group]
+        assert section[p.key] == getattr(
+            scene.fields[0] if p.group == "fields" else getattr(scene, p.group), p.key
+        ), p.path
+        if p.lo is not None:  # one value below the range, named by the row's path
+            bad = copy.deepcopy(doc)
+            target = bad["fields"][0] if p.group == "fields" else bad[p.group]
+            target[p.key] = p.lo - 1.0
+            where = f"fields[0].{p.key}" if p.group == "fields" else p.path
+            e = _error(bad)
+            assert e.field == where and "must be" in e.message, (p.path, str(e))
+
+
+def test_the_table_edits_scenes_and_names_the_field() -> None:
+    from ff3d.scene.params import get_value, param, with_value
+
+    scene = scene_from_dict(_doc())
+    speed = param("planner.speed_mps")
+    s2 = with_value(scene, speed, 0.05)
+    assert get_value(s2, speed) == 0.05 and get_value(scene, speed) == 0.03
+    kp = param("fields[].kp")
+    s3 = with_value(scene, kp, 1.2, "forearm")
+    assert [f.kp for f in s3.fields] == [1.01, 1.2, 1.1]
+    with pytest.raises(SceneError) as e:
+        with_value(scene, kp, 0.9, "upper_arm")
+    assert e.value.field == "fields[2].kp" and "> 1" in e.value.message
+    with pytest.raises(SceneError, match="no protected link 'elbow'"):
+        with_value(scene, kp, 1.2, "elbow")
+    with pytest.raises(SceneError, match="not a tunable parameter"):
+        param("planner.speed")
+    assert speed.to_display(0.03) == pytest.approx(30.0) and speed.shown_unit == "mm/s"

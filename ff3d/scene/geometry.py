@@ -1,0 +1,169 @@
+"""A scene's geometry: obstacle meshes in their own frames with their BVHs, and the
+work-surface queries (closest point, projection, normal) that paths are built with.
+
+Meshes are cached by what they depend on (shape, size, file, inline bytes), not by
+pose, so moving an obstacle rebuilds nothing.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from ff3d import transforms as tf
+from ff3d.data import resolve_inside, scenes_dir
+from ff3d.errors import DataPathError, MeshError, SceneError
+from ff3d.geometry import MeshBVH, ObstacleSet
+from ff3d.scene.model import ObstacleSpec, Scene
+from ff3d.transforms import FloatArray
+
+
+@lru_cache(maxsize=256)
+def _mesh_cached(
+    key: str, spec_json: str, base_dir: str | None, mesh_data: bytes | None
+) -> tuple[trimesh.Trimesh, MeshBVH]:
+    spec = json.loads(spec_json)
+    shape = spec["shape"]
+    if shape == "box":
+        mesh = trimesh.creation.box(extents=spec["size"])
+    elif shape == "cylinder":
+        mesh = trimesh.creation.cylinder(
+            radius=spec["size"][0], height=spec["size"][1], sections=spec["sections"]
+        )
+    elif shape == "sphere":
+        # an icosphere whose edge length is about that of the requested sections
+        subdiv = int(np.clip(round(math.log2(max(spec["sections"], 8) / 5.0)), 1, 6))
+        mesh = trimesh.creation.icosphere(subdivisions=subdiv, radius=spec["size"][0])
+    else:
+        if mesh_data is not None:
+            data, fmt = io.BytesIO(mesh_data), spec["mesh_format"]
+        else:
+            data, fmt = (
+                resolve_inside(
+                    Path(base_dir) if base_dir else scenes_dir(), spec["mesh_file"], "mesh file"
+                ),
+                None,
+            )
+        try:
+            loaded = (
+                trimesh.load(data, file_type=fmt, force="mesh")
+                if fmt
+                else trimesh.load(data, force="mesh")
+            )
+        except Exception as e:  # trimesh raises many types for unreadable files
+            raise MeshError(f"cannot read the mesh: {e}") from None
+        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+            raise MeshError("the file holds no triangles")
+        mesh = loaded.copy()
+        mesh.apply_scale(spec["mesh_scale"])
+    return mesh, MeshBVH.build(mesh.vertices, mesh.faces)
+
+
+def obstacle_mesh(
+    spec: ObstacleSpec, base_dir: str | None = None, where: str = ""
+) -> tuple[trimesh.Trimesh, MeshBVH]:
+    """The obstacle's mesh in its own frame and its BVH (cached by geometry, not pose)."""
+    spec_json = json.dumps(
+        {
+            "shape": spec.shape,
+            "size": list(spec.size),
+            "sections": spec.sections,
+            "mesh_file": spec.mesh_file,
+            "mesh_format": spec.mesh_format,
+            "mesh_scale": spec.mesh_scale,
+        }
+    )
+    try:
+        return _mesh_cached(
+            spec.geometry_key(), spec_json, base_dir if spec.mesh_file else None, spec.mesh_data
+        )
+    except (MeshError, DataPathError) as e:
+        raise SceneError(where or f"obstacle {spec.name!r}", str(e)) from None
+
+
+class SceneGeometry:
+    """Obstacle meshes, their BVH set and work-surface queries for one scene."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        meshes, bvhs = [], []
+        for i, o in enumerate(scene.obstacles):
+            m, b = obstacle_mesh(o, scene.base_dir, f"obstacles[{i}].mesh")
+            meshes.append(m)
+            bvhs.append(b)
+        self.meshes: list[trimesh.Trimesh] = meshes
+        names = [o.name for o in scene.obstacles]
+        Ts = np.array([o.T_world_obstacle for o in scene.obstacles]).reshape(-1, 4, 4)
+        self.obstacles = ObstacleSet.from_bvhs(names, bvhs, Ts)
+
+    def world_mesh(self, i: int) -> trimesh.Trimesh:
+        m = self.meshes[i].copy()
+        m.apply_transform(self.scene.obstacles[i].T_world_obstacle)
+        return m
+
+    def closest_on(self, name: str, point: FloatArray) -> tuple[FloatArray, float]:
+        """The closest point (world) of one obstacle's surface to ``point``, and the distance."""
+        i = self.obstacles.index(name)
+        only = np.zeros(len(self.obstacles), dtype=bool)
+        only[i] = True
+        val, q, _ = self.obstacles.with_active(only).min_focal_sum(point, point)
+        return q, 0.5 * val
+
+    def project_onto(self, name: str, point: FloatArray) -> FloatArray:
+        """A point on one obstacle's surface under ``point``, for densifying paths.
+
+        Curved primitives are first projected onto their ideal surface (radially), then
+        onto the mesh from there: projecting a point deep inside straight onto a faceted
+        mesh would jitter between facets.
+        """
+        i = self.obstacles.index(name)
+        spec = self.scene.obstacles[i]
+        if spec.shape in ("cylinder", "sphere"):
+            T = spec.T_world_obstacle
+            p = tf.transform_points(tf.invert(T), point)
+            r = spec.size[0]
+            radial = p.copy()
+            if spec.shape == "cylinder":
+                radial[2] = 0.0
+            n = float(np.linalg.norm(radial))
+            if n > 1e-9 and (spec.shape == "sphere" or abs(p[2]) < spec.size[1] / 2):
+                p = p + radial / n * (r - n)
+                point = tf.transform_points(T, p)
+        return self.closest_on(name, point)[0]
+
+    def normal_at(self, name: str, point: FloatArray) -> FloatArray:
+        """Outward unit normal (world) of a work surface at a point on it.
+
+        Analytic for primitives (smooth across the tessellation), the face normal of the
+        nearest triangle for meshes.
+        """
+        i = self.obstacles.index(name)
+        spec = self.scene.obstacles[i]
+        T = spec.T_world_obstacle
+        p = tf.transform_points(tf.invert(T), point)
+        if spec.shape == "box":
+            half = np.asarray(spec.size) / 2
+            a = int(np.argmax(np.abs(p) - half))
+            n = np.zeros(3)
+            n[a] = np.sign(p[a]) or 1.0
+        elif spec.shape == "cylinder":
+            r, h = spec.size
+            rho = math.hypot(p[0], p[1])
+            if abs(abs(p[2]) - h / 2) < abs(rho - r) or rho < 1e-12:
+                n = np.array([0.0, 0.0, np.sign(p[2]) or 1.0])
+            else:
+                n = np.array([p[0] / rho, p[1] / rho, 0.0])
+        elif spec.shape == "sphere":
+            n = p / np.linalg.norm(p)
+        else:
+            only = np.zeros(len(self.obstacles), dtype=bool)
+            only[i] = True
+            _, _, _, face = self.obstacles.with_active(only).query(point, point)
+            n = self.meshes[i].face_normals[face]
+        return T[:3, :3] @ n

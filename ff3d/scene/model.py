@@ -1,0 +1,280 @@
+"""What a scene is: the robot and where it stands, the obstacles and work surfaces, the
+stream, the path and every planner parameter, as frozen dataclasses in SI units.
+
+Nothing here reads files or builds geometry (:mod:`ff3d.scene.io` and
+:mod:`ff3d.scene.geometry` do); change a scene with :meth:`Scene.replace` or
+``dataclasses.replace``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ff3d.errors import SceneError
+from ff3d.transforms import FloatArray
+
+FORMAT = "ff3d-scene/2"
+MM = 1e-3
+DEG = math.pi / 180
+
+#: A waypoint farther than this from its work surface is an error; closer ones are
+#: projected onto it (m).
+WAYPOINT_SNAP_M = 2 * MM
+#: Hard caps that keep a scene file from asking for absurd work (the REST API has its own,
+#: stricter, configurable limits).
+MAX_WAYPOINTS = 10_000
+MAX_STEPS = 1_000_000
+MESH_FORMATS = ("stl", "obj", "ply", "glb", "gltf", "off")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotSetup:
+    """The arm, where it stands and what it holds.
+
+    Attributes:
+        urdf: a robot folder in ``robots/`` (default: the paper's Denso VS-6556).
+        T_world_base: the arm's base on the lift platform, (4, 4).
+        T_flange_nozzle: the spray gun: nozzle pose on the flange; the stream leaves along
+            the nozzle's +z. Identity folds the gun into the stream, as the paper does.
+        home: joint angles (rad) the first IK solution is chosen nearest to.
+    """
+
+    urdf: str = "denso_vs6556"
+    T_world_base: FloatArray = field(default_factory=lambda: np.eye(4))
+    T_flange_nozzle: FloatArray = field(default_factory=lambda: np.eye(4))
+    home: tuple[float, ...] = (0.0, 0.0, 90 * DEG, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StreamConfig:
+    """The virtual stream link from the nozzle to the spot.
+
+    Attributes:
+        length_m: nozzle to spot, m (paper case 2: 400 mm, case 3: 350 mm).
+        spot_margin_m: the stream's second focus stops this far short of the spot, so the
+            painted surface, which the stream touches at the spot, stays outside its force
+            field while the stream is near its planned (normal) orientation. See
+            The method decisions in docs/method-decisions.md say why.
+    """
+
+    length_m: float = 400 * MM
+    spot_margin_m: float = 20 * MM
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlannerConfig:
+    """Step-loop parameters (paper section 4 defaults).
+
+    Attributes:
+        speed_mps: spot speed along the path, v_p (30 mm/s).
+        dt_s: step, s (0.1).
+        km: the stream's mass factor Km in eq. 18 (2).
+        ksp: the restoring spring Ksp in eq. 13 (2).
+        moment_mode: ``"switch"`` (eq. 14: the spring acts only when no force does) or
+            ``"sum"`` (repulsive moments and spring always added).
+        fields: False plans with the force fields switched off (the spot follows the plan
+            exactly), to show what the fields avoid.
+        max_steps: refuse paths longer than this many steps.
+    """
+
+    speed_mps: float = 30 * MM
+    dt_s: float = 0.1
+    km: float = 2.0
+    ksp: float = 2.0
+    moment_mode: str = "switch"
+    fields: bool = True
+    max_steps: int = 200_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class FieldConfig:
+    """One protected link: an ellipsoid force field on two foci (paper eqs 1-8).
+
+    Attributes:
+        name: label (``stream``, ``forearm``, ``upper_arm``...).
+        link: the robot link the foci are fixed to, or ``"stream"`` for the stream link
+            (foci: the nozzle and the point ``spot_margin_m`` short of the spot).
+        p1, p2: foci in the link frame, m. The force acts towards ``p1`` (eq. 8).
+        kf: maximum repulsive force (50 stream, 20 arm links).
+        kp: D_min ratio, > 1 (1.01 stream, 1.1 arm links).
+        er: D_max - D_min ratio Er (0.025 stream, 0.15 arm links), fixed mode.
+        er_mode: ``"fixed"`` or ``"speed"``: Er = max(er_floor, |v(p1)| / v_max) (eq. 5).
+        er_floor: lower bound of the speed-scaled Er (eq. 7 divides by Er).
+        v_max_mps: the speed at which the speed-scaled Er reaches 1.
+        transfer: how the force turns the stream: ``"direct"`` (r x F at the nozzle;
+            stream and forearm), ``"perpendicular"`` (the part along the link, p1 -> p2,
+            dropped first; the upper arm), ``"none"`` (observed, no moment).
+    """
+
+    name: str
+    link: str
+    p1: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    p2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    kf: float = 20.0
+    kp: float = 1.1
+    er: float = 0.15
+    er_mode: str = "fixed"
+    er_floor: float = 0.01
+    v_max_mps: float = 0.5
+    transfer: str = "direct"
+
+
+def paper_fields() -> tuple[FieldConfig, ...]:
+    """The paper's three protected links (section 4) on the Denso VS-6556 frames."""
+    return (
+        FieldConfig(name="stream", link="stream", kf=50.0, kp=1.01, er=0.025, transfer="direct"),
+        # forearm: along its axis (link4 frame) from J4 to 50 mm beyond the wrist centre
+        # (p1, the wrist end where the force acts), so that D_min covers the forearm and
+        # the wrist housing; foci at the joint centres leave the housing outside D_min
+        FieldConfig(
+            name="forearm",
+            link="link4",
+            p1=(0.0, 0.0, 0.345),
+            p2=(0.0, 0.0, 0.0),
+            kf=20.0,
+            kp=1.1,
+            er=0.15,
+            transfer="direct",
+        ),
+        # upper arm: elbow (p1) to shoulder (J2, p2); the part along it is dropped
+        FieldConfig(
+            name="upper_arm",
+            link="link2",
+            p1=(0.0, 0.0, 0.270),
+            p2=(0.0, 0.0, 0.0),
+            kf=20.0,
+            kp=1.1,
+            er=0.15,
+            transfer="perpendicular",
+        ),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObstacleSpec:
+    """One obstacle: a primitive or a mesh, with its pose.
+
+    Attributes:
+        name: unique label.
+        shape: ``box`` (size x, y, z), ``cylinder`` (radius, length, along local z),
+            ``sphere`` (radius,) or ``mesh``.
+        size: the primitive's dimensions, m.
+        sections: tessellation of cylinders and spheres (the mesh is the obstacle for the
+            fields and the exact check alike).
+        mesh_file: for ``mesh``: a file beside the scene (STL, OBJ, PLY, GLB).
+        mesh_data: for ``mesh``: the file's bytes inline (the REST API, uploads).
+        mesh_format: the inline data's format (``stl``, ``glb``, ``ply``, ``obj``).
+        mesh_scale: scale applied to the mesh file's coordinates (e.g. 0.001 for mm).
+        T_world_obstacle: pose, (4, 4).
+        work_surface: True if paths may be painted on it.
+        color: RGB in [0, 1] for the app.
+    """
+
+    name: str
+    shape: str
+    size: tuple[float, ...] = ()
+    sections: int = 96
+    mesh_file: str | None = None
+    mesh_data: bytes | None = None
+    mesh_format: str | None = None
+    mesh_scale: float = 1.0
+    T_world_obstacle: FloatArray = field(default_factory=lambda: np.eye(4))
+    work_surface: bool = False
+    color: tuple[float, float, float] = (0.62, 0.64, 0.68)
+
+    def geometry_key(self) -> str:
+        """What the mesh depends on (not the pose): the cache key of its BVH."""
+        h = hashlib.sha1()
+        h.update(
+            json.dumps(
+                [
+                    self.shape,
+                    list(self.size),
+                    self.sections,
+                    self.mesh_file,
+                    self.mesh_format,
+                    self.mesh_scale,
+                ]
+            ).encode()
+        )
+        if self.mesh_data is not None:
+            h.update(self.mesh_data)
+        return h.hexdigest()
+
+
+@dataclass(frozen=True, kw_only=True)
+class Waypoint:
+    """A path waypoint on a work surface; ``direction`` overrides the planned stream
+    direction there (unit, nozzle towards spot; default: into the surface, along its normal)."""
+
+    point: tuple[float, ...]
+    direction: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class PathSpec:
+    """The planned spot path.
+
+    Attributes:
+        surface: the work surface (obstacle name) the waypoints are on.
+        waypoints: at least two.
+        follow_surface: True joins waypoints along the surface (a dense polyline of chord
+            points projected onto it, for curved surfaces such as the ventilator); False
+            by straight segments.
+        spacing_m: polyline spacing when following the surface.
+        roll_reference: world vector the planned tool x axis is aligned with (the roll
+            about the stream only moves J6).
+    """
+
+    surface: str
+    waypoints: tuple[Waypoint, ...]
+    follow_surface: bool = False
+    spacing_m: float = 5 * MM
+    roll_reference: tuple[float, float, float] = (1.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    """A whole planning problem."""
+
+    name: str
+    description: str = ""
+    robot: RobotSetup = field(default_factory=RobotSetup)
+    stream: StreamConfig = field(default_factory=StreamConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    fields: tuple[FieldConfig, ...] = field(default_factory=paper_fields)
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    path: PathSpec | None = None
+    source: str | None = None  # the file it came from, for messages
+    base_dir: str | None = None  # where its mesh files are
+
+    # -- editing helpers (the app and the API change scenes this way) -------------------
+    def replace(self, **kw: Any) -> Scene:
+        return dataclasses.replace(self, **kw)
+
+    def obstacle(self, name: str) -> ObstacleSpec:
+        for o in self.obstacles:
+            if o.name == name:
+                return o
+        raise SceneError(
+            "obstacles",
+            f"no obstacle {name!r}; obstacles: {', '.join(o.name for o in self.obstacles)}",
+            self.source,
+        )
+
+    def with_obstacle_pose(self, name: str, T_world_obstacle: FloatArray) -> Scene:
+        self.obstacle(name)
+        obs = tuple(
+            dataclasses.replace(o, T_world_obstacle=np.asarray(T_world_obstacle, dtype=float))
+            if o.name == name
+            else o
+            for o in self.obstacles
+        )
+        return self.replace(obstacles=obs)
