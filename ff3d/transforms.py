@@ -1,6 +1,6 @@
 """SO(3) and SE(3) helpers: exp, log, composition, inversion, interpolation.
 
-Conventions (see STYLE.md): rotations are ``(..., 3, 3)`` matrices, poses ``(..., 4, 4)``
+Conventions: rotations are ``(..., 3, 3)`` matrices, poses ``(..., 4, 4)``
 homogeneous matrices, rotation vectors ``(..., 3)`` (axis times angle, rad), quaternions
 ``(..., 4)`` in ``wxyz`` order, twists ``(..., 6)`` as ``(v, w)``. ``T_a_b`` is the pose of
 frame b in frame a. Batched functions take any leading shape.

@@ -1,7 +1,9 @@
 """Generate the URDFs of the Denso VS-6556 (the paper's robot) and its sibling VS-6577.
 
-No public URDF of either arm exists; these are authored from the published dimensions in
-``shared/design/ROBOT.md`` (joint origins, axes, limits, speeds). Visual and collision
+No public URDF of either arm exists; these are authored from the published dimensions
+(DENSO's data sheet and four independent public models that agree on the lengths: base to
+J2 335 mm, shoulder offset 75 mm, upper arm 270 mm, elbow offset 90 mm, forearm 295 mm,
+wrist centre to flange 80 mm; joint limits and nominal speeds from the data sheet). Visual and collision
 geometry are primitives (cylinders and boxes) sized to the real link proportions; the
 inertias are those of the same primitives with plausible masses (the planner is
 kinematic and does not use them).
@@ -111,7 +113,7 @@ def denso_links(upper_arm: float, forearm: float) -> tuple[Link, ...]:
 
 
 def denso_joints(upper_arm: float, forearm: float) -> tuple[Joint, ...]:
-    """The chain of ROBOT.md; zero pose = arm straight up (DENSO convention)."""
+    """The published chain; zero pose = arm straight up (DENSO convention)."""
     z, y = (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)
     return (
         Joint("joint_1", "base_link", "link1", (0.0, 0.0, 0.0), z, -170, 170, 262.5, 200),
@@ -209,7 +211,7 @@ def render_urdf(name: str, upper_arm: float, forearm: float) -> str:
 
 
 ROBOTS = {
-    # name: (upper arm c2, forearm c3), ROBOT.md
+    # name: (upper arm c2, forearm c3); the VS-6577 shares the base, offsets and wrist
     "denso_vs6556": (270 * MM, 295 * MM),
     "denso_vs6577": (365 * MM, 405 * MM),
 }

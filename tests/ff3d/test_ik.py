@@ -39,7 +39,7 @@ def solver(robot: Robot) -> IKSolver:
 
 def test_opw_parameters_derived_from_urdf(robot: Robot) -> None:
     p = opw_parameters(robot)
-    # ROBOT.md's parameter set, derived here from the joint geometry (not typed in)
+    # the published OPW parameter set, derived here from the joint geometry (not typed in)
     expected = dict(a1=0.075, a2=-0.090, b=0.0, c1=0.335, c2=0.270, c3=0.295, c4=0.080)
     for k, v in expected.items():
         assert getattr(p, k) == pytest.approx(v, abs=1e-12), k

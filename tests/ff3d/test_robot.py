@@ -40,7 +40,7 @@ def test_fk_matches_yourdfpy_every_link(robot: Robot, rng: np.random.Generator) 
 
 
 def test_zero_pose_from_robot_md_table(robot: Robot) -> None:
-    # ROBOT.md: base to J2 height 335, shoulder offset 75, upper arm 270, elbow offset 90
+    # the data sheet: base to J2 height 335, shoulder offset 75, upper arm 270, elbow offset 90
     # (backwards, J4 origin x = -90), forearm 295, wrist centre to flange 80 (mm).
     wrist = np.array([75 - 90, 0, 335 + 270 + 295]) * MM
     flange = wrist + np.array([0, 0, 80]) * MM
