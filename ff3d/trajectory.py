@@ -1,15 +1,17 @@
 """What a plan is: :class:`Trajectory` (one row per step), why it stopped early
-(:class:`IKFailure`), and what it was planned from (:class:`PreparedPlan`).
+(:class:`IKFailure`), its exact check (:class:`Verification`) and what it was planned
+from (:class:`PreparedPlan`).
 
-These are the planner's outputs and the verifier's inputs; they live apart from both so
-that neither depends on the other.
+These are the planner's outputs and the verifier's inputs and output; they live apart
+from both so that neither depends on the other, and both depend on this module only
+(:mod:`ff3d.verify` computes a :class:`Verification`, this module never imports it).
 """
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,9 +22,6 @@ from ff3d.robot import Robot
 from ff3d.scene import Scene, SceneGeometry
 from ff3d.stream import BRANCH_SPRING
 from ff3d.transforms import FloatArray
-
-if TYPE_CHECKING:
-    from ff3d.verify import Verification
 
 
 @dataclass(frozen=True)
@@ -45,6 +44,98 @@ class IKFailure:
             "message": self.message,
             "waypoint": self.waypoint,
             "segment": list(self.segment),
+        }
+
+
+@dataclass(eq=False)
+class Verification:
+    """The exact check of one trajectory (``T`` steps, ``B`` bodies, ``O`` obstacles).
+
+    Distances are in metres, world frame, body surface to obstacle surface; <= 0 where
+    a body collides: the negative penetration depth where FCL can compute it (convex
+    obstacles), else 0 for a body crossing an obstacle's surface and minus the body's
+    distance to the surface for a body buried inside a non-convex obstacle (a lower
+    bound of the depth). ``inf`` where there is nothing to measure (no obstacle, no
+    stream).
+
+    Attributes:
+        body_names: the bodies: the links that have collision geometry (chain order),
+            then ``"tool"`` (if the scene has a tool offset) and ``"stream"``.
+        obstacle_names: the scene's obstacles, in order.
+        time: (T,) s, the trajectory's.
+        clearance: (T,) minimum over all bodies and obstacles.
+        robot_clearance: (T,) minimum over the links and the tool.
+        stream_clearance: (T,) the stream's.
+        nearest_body: (T,) index into ``body_names`` of the body at ``clearance`` (-1 none).
+        nearest_obstacle: (T,) index into ``obstacle_names`` (-1 none).
+        collisions: intervals of consecutive colliding steps of one body/obstacle pair:
+            ``{body, obstacle, first_step, last_step, first_time_s, last_time_s,
+            min_distance_m}``, sorted by first step.
+        joint_limit_violations: ``{joint, first_step, last_step, worst_rad}``: steps
+            where the joint is beyond its URDF limits; ``worst_rad`` is the joint angle
+            farthest beyond them.
+        joint_speed_violations: ``{joint, first_step, last_step, max_speed_rad_s,
+            limit_rad_s}``: step k is the move from step k-1 to k.
+        compute_time_s: wall time of :func:`ff3d.verify.verify`.
+        stream_stop_m: how far short of the spot the stream body stopped.
+        exact_queries: FCL distance queries made (against ``T * n_pairs`` brute force).
+        n_pairs: (shape, obstacle) pairs per step.
+    """
+
+    body_names: tuple[str, ...]
+    obstacle_names: tuple[str, ...]
+    time: FloatArray
+    clearance: FloatArray
+    robot_clearance: FloatArray
+    stream_clearance: FloatArray
+    nearest_body: NDArray[np.int64]
+    nearest_obstacle: NDArray[np.int64]
+    collisions: list[dict[str, Any]]
+    joint_limit_violations: list[dict[str, Any]]
+    joint_speed_violations: list[dict[str, Any]]
+    compute_time_s: float
+    stream_stop_m: float
+    exact_queries: int = 0
+    n_pairs: int = 0
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.time)
+
+    @property
+    def colliding(self) -> NDArray[np.bool_]:
+        """(T,) True where any body collides with any obstacle."""
+        return self.clearance <= 0.0
+
+    @property
+    def min_clearance_m(self) -> float | None:
+        """The smallest clearance of the whole trajectory; None if nothing was measured."""
+        if self.n_steps == 0 or not np.isfinite(self.clearance).any():
+            return None
+        return float(self.clearance.min())
+
+    def nearest(self, step: int) -> tuple[str | None, str | None]:
+        """Names of the body and obstacle nearest to each other at one step."""
+        b, o = int(self.nearest_body[step]), int(self.nearest_obstacle[step])
+        return (
+            self.body_names[b] if b >= 0 else None,
+            self.obstacle_names[o] if o >= 0 else None,
+        )
+
+    @property
+    def ok(self) -> bool:
+        """No collision and no joint limit or speed violation."""
+        return not (self.collisions or self.joint_limit_violations or self.joint_speed_violations)
+
+    def summary(self) -> dict[str, Any]:
+        """The verification's part of :meth:`Trajectory.summary` (SI units;
+        ``min_clearance_m`` is None when there was nothing to measure)."""
+        return {
+            "min_clearance_m": self.min_clearance_m,
+            "collisions": [dict(c) for c in self.collisions],
+            "joint_limit_violations": [dict(v) for v in self.joint_limit_violations],
+            "joint_speed_violations": [dict(v) for v in self.joint_speed_violations],
+            "verify_time_s": self.compute_time_s,
         }
 
 
@@ -176,8 +267,6 @@ class Trajectory:
         return out
 
 
-
-
 @dataclass(frozen=True, eq=False)
 class PreparedPlan:
     """Everything the step loop needs, built once per scene (edits rebuild only what
@@ -191,4 +280,4 @@ class PreparedPlan:
     field_link: NDArray[np.int64]
 
 
-__all__ = ["IKFailure", "PreparedPlan", "Trajectory"]
+__all__ = ["IKFailure", "PreparedPlan", "Trajectory", "Verification"]

@@ -42,17 +42,15 @@ import weakref
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import fcl
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from ff3d.trajectory import PreparedPlan, Trajectory, Verification
 from ff3d.transforms import FloatArray
-
-if TYPE_CHECKING:
-    from ff3d.trajectory import PreparedPlan, Trajectory
 
 MM = 1e-3
 
@@ -79,98 +77,6 @@ WINDING_INSIDE = 0.5
 _WINDING_BLOCK = 1 << 20
 
 ROBOT, STREAM = 0, 1  # the two groups whose minimum distances are kept exactly
-
-
-@dataclass(eq=False)
-class Verification:
-    """The exact check of one trajectory (``T`` steps, ``B`` bodies, ``O`` obstacles).
-
-    Distances are in metres, world frame, body surface to obstacle surface; <= 0 where
-    a body collides: the negative penetration depth where FCL can compute it (convex
-    obstacles), else 0 for a body crossing an obstacle's surface and minus the body's
-    distance to the surface for a body buried inside a non-convex obstacle (a lower
-    bound of the depth). ``inf`` where there is nothing to measure (no obstacle, no
-    stream).
-
-    Attributes:
-        body_names: the bodies: the links that have collision geometry (chain order),
-            then ``"tool"`` (if the scene has a tool offset) and ``"stream"``.
-        obstacle_names: the scene's obstacles, in order.
-        time: (T,) s, the trajectory's.
-        clearance: (T,) minimum over all bodies and obstacles.
-        robot_clearance: (T,) minimum over the links and the tool.
-        stream_clearance: (T,) the stream's.
-        nearest_body: (T,) index into ``body_names`` of the body at ``clearance`` (-1 none).
-        nearest_obstacle: (T,) index into ``obstacle_names`` (-1 none).
-        collisions: intervals of consecutive colliding steps of one body/obstacle pair:
-            ``{body, obstacle, first_step, last_step, first_time_s, last_time_s,
-            min_distance_m}``, sorted by first step.
-        joint_limit_violations: ``{joint, first_step, last_step, worst_rad}``: steps
-            where the joint is beyond its URDF limits; ``worst_rad`` is the joint angle
-            farthest beyond them.
-        joint_speed_violations: ``{joint, first_step, last_step, max_speed_rad_s,
-            limit_rad_s}``: step k is the move from step k-1 to k.
-        compute_time_s: wall time of :func:`verify`.
-        stream_stop_m: how far short of the spot the stream body stopped.
-        exact_queries: FCL distance queries made (against ``T * n_pairs`` brute force).
-        n_pairs: (shape, obstacle) pairs per step.
-    """
-
-    body_names: tuple[str, ...]
-    obstacle_names: tuple[str, ...]
-    time: FloatArray
-    clearance: FloatArray
-    robot_clearance: FloatArray
-    stream_clearance: FloatArray
-    nearest_body: NDArray[np.int64]
-    nearest_obstacle: NDArray[np.int64]
-    collisions: list[dict[str, Any]]
-    joint_limit_violations: list[dict[str, Any]]
-    joint_speed_violations: list[dict[str, Any]]
-    compute_time_s: float
-    stream_stop_m: float
-    exact_queries: int = 0
-    n_pairs: int = 0
-
-    @property
-    def n_steps(self) -> int:
-        return len(self.time)
-
-    @property
-    def colliding(self) -> NDArray[np.bool_]:
-        """(T,) True where any body collides with any obstacle."""
-        return self.clearance <= 0.0
-
-    @property
-    def min_clearance_m(self) -> float | None:
-        """The smallest clearance of the whole trajectory; None if nothing was measured."""
-        if self.n_steps == 0 or not np.isfinite(self.clearance).any():
-            return None
-        return float(self.clearance.min())
-
-    def nearest(self, step: int) -> tuple[str | None, str | None]:
-        """Names of the body and obstacle nearest to each other at one step."""
-        b, o = int(self.nearest_body[step]), int(self.nearest_obstacle[step])
-        return (
-            self.body_names[b] if b >= 0 else None,
-            self.obstacle_names[o] if o >= 0 else None,
-        )
-
-    @property
-    def ok(self) -> bool:
-        """No collision and no joint limit or speed violation."""
-        return not (self.collisions or self.joint_limit_violations or self.joint_speed_violations)
-
-    def summary(self) -> dict[str, Any]:
-        """The verification's part of :meth:`ff3d.planner.Trajectory.summary` (SI units;
-        ``min_clearance_m`` is None when there was nothing to measure)."""
-        return {
-            "min_clearance_m": self.min_clearance_m,
-            "collisions": [dict(c) for c in self.collisions],
-            "joint_limit_violations": [dict(v) for v in self.joint_limit_violations],
-            "joint_speed_violations": [dict(v) for v in self.joint_speed_violations],
-            "verify_time_s": self.compute_time_s,
-        }
 
 
 # ---------------------------------------------------------------------------------------
@@ -793,7 +699,6 @@ def joint_speed_violations(
 __all__ = [
     "STREAM_RADIUS_M",
     "TOOL_RADIUS_M",
-    "Verification",
     "joint_limit_violations",
     "joint_speed_violations",
     "verify",

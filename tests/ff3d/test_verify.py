@@ -22,11 +22,10 @@ from ff3d import transforms as tf
 from ff3d.planner import plan, prepare
 from ff3d.robot import CollisionShape
 from ff3d.scene import Scene, scene_from_dict
-from ff3d.trajectory import PreparedPlan, Trajectory
+from ff3d.trajectory import PreparedPlan, Trajectory, Verification
 from ff3d.verify import (
     STREAM_RADIUS_M,
     TOOL_RADIUS_M,
-    Verification,
     _winding_numbers,
     joint_limit_violations,
     joint_speed_violations,
