@@ -19,12 +19,12 @@ import numpy as np
 import trimesh
 
 from ff3d import transforms as tf
+from ff3d.errors import SceneError
 from ff3d.scene import (
     MESH_FORMATS,
     ObstacleSpec,
     PathSpec,
     Scene,
-    SceneError,
     SceneGeometry,
     Waypoint,
     obstacle_mesh,

@@ -20,7 +20,8 @@ from app.viewer import AppHandle, plan_warnings
 from ff3d import transforms as tf
 from ff3d.data import scene_file
 from ff3d.field import ellipsoid
-from ff3d.scene import _mesh_cached, load_scene
+from ff3d.scene import load_scene
+from ff3d.scene.geometry import _mesh_cached
 from tests.app.conftest import case_names, drag, ray_to, wait_until
 
 # float32 on the wire (viser stores positions, scales and points as float32)
