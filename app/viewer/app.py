@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 import viser
 
-from app import editing
-from app.drawing import PlanDrawing
-from app.panels import (
+from app.viewer import editing
+from app.viewer.drawing import PlanDrawing
+from app.viewer.panels import (
     CLICK_MODES,
     EXPORTS,
     MESH_UNITS,
@@ -46,10 +46,10 @@ from app.panels import (
     case_options,
     set_value,
 )
-from app.playback import Playback
-from app.plots import Charts
-from app.scene_view import SceneView
-from app.session import PlanResult, Session, describe_error
+from app.viewer.playback import Playback
+from app.viewer.plots import Charts
+from app.viewer.scene_view import SceneView
+from app.viewer.session import PlanResult, Session, describe_error
 from ff3d import transforms as tf
 from ff3d.data import list_scenes, scene_file, scenes_dir
 from ff3d.errors import NotFound, SceneError

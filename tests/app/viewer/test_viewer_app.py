@@ -12,11 +12,10 @@ import pytest
 import trimesh
 import yaml
 
-from app import editing
-from app.drawing import ARROW_AT_KF_M, TRAIL_CHUNK, force_rgb, planned_directions
-from app.panels import NONE, set_value
-from app.plots import MAX_POINTS, bucket
-from app.viewer import AppHandle, plan_warnings
+from app.viewer import AppHandle, editing, plan_warnings
+from app.viewer.drawing import ARROW_AT_KF_M, TRAIL_CHUNK, force_rgb, planned_directions
+from app.viewer.panels import NONE, set_value
+from app.viewer.plots import MAX_POINTS, bucket
 from ff3d import transforms as tf
 from ff3d.data import scene_file
 from ff3d.field import ellipsoid

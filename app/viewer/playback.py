@@ -120,6 +120,6 @@ class Playback:
             try:
                 self._on_frame(t, playing)
             except Exception as e:  # drawing must not kill the clock
-                from app.session import describe_error
+                from app.viewer.session import describe_error
 
                 describe_error(e)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from app.editing import local_mesh
+from app.viewer.editing import local_mesh
 from ff3d import transforms as tf
 from ff3d.scene import Scene
 

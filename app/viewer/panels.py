@@ -12,7 +12,7 @@ from typing import Any
 
 import viser
 
-from app.playback import SPEEDS
+from app.viewer.playback import SPEEDS
 from ff3d.data import list_scenes
 from ff3d.scene import Scene
 
