@@ -33,8 +33,9 @@ from typing import Any
 import numpy as np
 import viser
 
-from app.viewer import editing
+from app.viewer import editing, palette
 from app.viewer.drawing import PlanDrawing
+from app.viewer.palette import hex_rgb
 from app.viewer.panels import (
     CLICK_MODES,
     EXPORTS,
@@ -258,7 +259,7 @@ class ViewerApp:
     ) -> None:
         """Show a message in the panel (and as a toast in the tab that caused it)."""
         self.panels.message.content = (
-            f"<span style='color:#c92a2a'>⚠ {text}</span>" if error else text
+            f"<span style='color:{hex_rgb(palette.ERROR)}'>⚠ {text}</span>" if error else text
         )
         if client is not None:
             with contextlib.suppress(Exception):  # the tab may have gone meanwhile
@@ -292,7 +293,7 @@ class ViewerApp:
         base = np.asarray(scene.robot.T_world_base)[:3, 3]
         if base[2] > 0.1:
             self.server.scene.add_box(
-                "/lift", color=(110, 115, 125), dimensions=(0.45, 0.45, float(base[2])),
+                "/lift", color=palette.LIFT, dimensions=(0.45, 0.45, float(base[2])),
                 position=(float(base[0]), float(base[1]), float(base[2]) / 2),
             )  # fmt: skip
         else:

@@ -22,6 +22,7 @@ import trimesh
 import viser
 from viser.extras import ViserUrdf
 
+from app.viewer import palette
 from ff3d import transforms as tf
 from ff3d.data import robot_urdf
 from ff3d.field import ellipsoid
@@ -38,22 +39,19 @@ POINT_RADIUS_M = 0.012
 DMIN_OPACITY = 0.30
 DMAX_OPACITY = 0.12
 
-STREAM_RGB = (40, 120, 255)
-TRAIL_RGB = (230, 60, 140)
-PATH_RGB = (30, 170, 90)
-DIRECTION_RGB = (120, 60, 200)
-GHOST_RGB = (150, 150, 160)
-#: A colour per protected link (cycled) for its min-Cx point and arrow.
-FIELD_RGB = ((40, 120, 255), (255, 140, 0), (160, 70, 200), (0, 170, 170), (200, 60, 60))
+
+def field_rgb(i: int) -> palette.RGB:
+    """The colour of protected link ``i`` (cycled through :data:`palette.FIELDS`)."""
+    return palette.FIELDS[i % len(palette.FIELDS)]
 
 
 def force_rgb(ratio: FloatArray) -> FloatArray:
     """Colour of an ellipsoid from its force |F| / Kf in [0, 1]: green (no force) through
     yellow to red (Kf), as uint8 RGB ``(..., 3)``."""
     r = np.clip(np.asarray(ratio, dtype=np.float64), 0.0, 1.0)[..., None]
-    green = np.array([60.0, 190.0, 90.0])
-    yellow = np.array([240.0, 200.0, 40.0])
-    red = np.array([225.0, 40.0, 40.0])
+    green = np.array(palette.FORCE_NONE, dtype=np.float64)
+    yellow = np.array(palette.FORCE_HALF, dtype=np.float64)
+    red = np.array(palette.FORCE_KF, dtype=np.float64)
     lo = green + (yellow - green) * np.clip(2 * r, 0, 1)
     out = np.where(r < 0.5, lo, yellow + (red - yellow) * np.clip(2 * r - 1, 0, 1))
     return np.asarray(out.round().astype(np.uint8))
@@ -110,20 +108,22 @@ class PlanDrawing:
         self.arrows: list[viser.ArrowsHandle] = []
         self.links: viser.LineSegmentsHandle | None = None
         z = np.zeros((1, 2, 3))
-        self.stream = server.scene.add_line_segments("/plan/stream", z, STREAM_RGB, thickness=0.006)
-        self.gun = server.scene.add_line_segments("/plan/gun", z, (70, 70, 80), thickness=0.02)
+        self.stream = server.scene.add_line_segments(
+            "/plan/stream", z, palette.STREAM, thickness=0.006
+        )
+        self.gun = server.scene.add_line_segments("/plan/gun", z, palette.GUN, thickness=0.02)
         self.spot = server.scene.add_icosphere(
-            "/plan/spot", radius=0.01, color=STREAM_RGB, subdivisions=2
+            "/plan/spot", radius=0.01, color=palette.STREAM, subdivisions=2
         )
         self.path_line: viser.LineSegmentsHandle | None = None
         self.directions: viser.ArrowsHandle | None = None
         self.trail_chunks: list[viser.LineSegmentsHandle] = []
         self.trail_head = server.scene.add_line_segments(
-            "/plan/trail/head", z, TRAIL_RGB, thickness=0.005, visible=False
+            "/plan/trail/head", z, palette.TRAIL, thickness=0.005, visible=False
         )
         self.ghost_path: viser.LineSegmentsHandle | None = None
         self.ghost_stream = server.scene.add_line_segments(
-            "/ghost/stream", z, GHOST_RGB, thickness=0.005
+            "/ghost/stream", z, palette.GHOST, thickness=0.005
         )
 
     # -- the robot -----------------------------------------------------------------------
@@ -146,12 +146,7 @@ class PlanDrawing:
                 self.server,
                 urdf,
                 root_node_name="/ghost/robot",
-                mesh_color_override=(
-                    GHOST_RGB[0] / 255,
-                    GHOST_RGB[1] / 255,
-                    GHOST_RGB[2] / 255,
-                    0.35,
-                ),
+                mesh_color_override=palette.GHOST_ROBOT_RGBA,
             )
             self._robot_key = key
             self._set_base(scene)
@@ -188,7 +183,7 @@ class PlanDrawing:
                 self.ghost_path = None
             if compare is not None and compare.n_steps >= 2:
                 self.ghost_path = self.server.scene.add_line_segments(
-                    "/ghost/path", segments(compare.nozzle), GHOST_RGB, thickness=0.004
+                    "/ghost/path", segments(compare.nozzle), palette.GHOST, thickness=0.004
                 )
             self._update_ghost_visibility()
             if self.step >= 0:
@@ -220,28 +215,28 @@ class PlanDrawing:
         v, f = self._sphere
         self.dmin = self.server.scene.add_batched_meshes_simple(
             "/plan/fields/dmin", v, f, ident, zeros, batched_scales=ones * 1e-3,
-            batched_colors=np.tile([60, 190, 90], (F, 1)), opacity=DMIN_OPACITY,
+            batched_colors=np.tile(palette.FORCE_NONE, (F, 1)), opacity=DMIN_OPACITY,
             cast_shadow=False, receive_shadow=False, lod="off",
         )  # fmt: skip
         self.dmax = self.server.scene.add_batched_meshes_simple(
             "/plan/fields/dmax", v, f, ident, zeros, batched_scales=ones * 1e-3,
-            batched_colors=np.tile([60, 190, 90], (F, 1)), opacity=DMAX_OPACITY,
+            batched_colors=np.tile(palette.FORCE_NONE, (F, 1)), opacity=DMAX_OPACITY,
             cast_shadow=False, receive_shadow=False, lod="off",
         )  # fmt: skip
         sv, sf = self._small
-        rgb = np.array([FIELD_RGB[i % len(FIELD_RGB)] for i in range(F)], dtype=np.uint8)
+        rgb = np.array([field_rgb(i) for i in range(F)], dtype=np.uint8)
         self.points = self.server.scene.add_batched_meshes_simple(
             "/plan/fields/points", sv, sf, ident, zeros, batched_colors=rgb,
             batched_opacities=np.ones(F), cast_shadow=False, lod="off",
         )  # fmt: skip
         self.links = self.server.scene.add_line_segments(
-            "/plan/fields/links", np.zeros((F, 2, 3)), (90, 90, 90), thickness=0.002
+            "/plan/fields/links", np.zeros((F, 2, 3)), palette.FIELD_LINK, thickness=0.002
         )
         self.arrows = [
             self.server.scene.add_arrows(
                 f"/plan/fields/force_{i}",
                 np.zeros((1, 2, 3)),
-                FIELD_RGB[i % len(FIELD_RGB)],
+                field_rgb(i),
                 shaft_radius=0.006,
                 head_radius=0.016,
                 head_length=0.035,
@@ -261,10 +256,10 @@ class PlanDrawing:
         path = traj.path
         if len(path.points) >= 2:
             self.path_line = self.server.scene.add_line_segments(
-                "/path/planned", segments(path.points), PATH_RGB, thickness=0.004
+                "/path/planned", segments(path.points), palette.PATH, thickness=0.004
             )
         self.directions = self.server.scene.add_arrows(
-            "/path/directions", planned_directions(traj), DIRECTION_RGB,
+            "/path/directions", planned_directions(traj), palette.DIRECTION,
             shaft_radius=0.004, head_radius=0.012, head_length=0.03,
         )  # fmt: skip
 
@@ -334,7 +329,7 @@ class PlanDrawing:
             pts = traj.nozzle[i * TRAIL_CHUNK : (i + 1) * TRAIL_CHUNK + 1]
             self.trail_chunks.append(
                 self.server.scene.add_line_segments(
-                    f"/plan/trail/c{i}", segments(pts), TRAIL_RGB, thickness=0.005
+                    f"/plan/trail/c{i}", segments(pts), palette.TRAIL, thickness=0.005
                 )
             )
         head = traj.nozzle[full * TRAIL_CHUNK : k + 1]

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from app.viewer import palette
 from ff3d import transforms as tf
 from ff3d.errors import SceneError
 from ff3d.scene import (
@@ -37,7 +38,6 @@ WAYPOINT_PICK_RADIUS_M = 0.02
 DEFAULT_BOX_M = (0.2, 0.2, 0.2)
 DEFAULT_CYLINDER_M = (0.08, 0.6)  # radius, length
 DEFAULT_SPHERE_M = (0.1,)
-OBSTACLE_COLOR = (0.78, 0.55, 0.35)
 #: Mesh uploads larger than this are refused (bytes).
 MAX_MESH_BYTES = 50 * 1024 * 1024
 
@@ -305,7 +305,7 @@ def add_primitive(scene: Scene, shape: str, T_world_obstacle: FloatArray | None 
         shape=shape,
         size=tuple(sizes[shape]),
         T_world_obstacle=default_drop_pose(scene) if T_world_obstacle is None else T_world_obstacle,
-        color=OBSTACLE_COLOR,
+        color=palette.NEW_OBSTACLE,
         sections=48,
     )
     return scene.replace(obstacles=(*scene.obstacles, spec))
@@ -347,7 +347,7 @@ def add_mesh(
         mesh_format=ext,
         mesh_scale=float(scale),
         T_world_obstacle=default_drop_pose(scene) if T_world_obstacle is None else T_world_obstacle,
-        color=OBSTACLE_COLOR,
+        color=palette.NEW_OBSTACLE,
     )
     mesh, _ = obstacle_mesh(spec, None, f"{filename!r}")  # reads it now: errors here
     if not np.all(np.isfinite(mesh.vertices)):

@@ -22,6 +22,8 @@ import numpy as np
 import viser
 import viser.uplot as up
 
+from app.viewer import palette
+from app.viewer.palette import hex_rgb
 from ff3d.trajectory import Trajectory
 from ff3d.transforms import FloatArray
 
@@ -31,11 +33,11 @@ MAX_POINTS = 300
 #: moves during playback.
 DATA_INTERVAL_S = 0.25
 CURSOR_INTERVAL_S = 0.2
-CURSOR_STROKE = "#e8590c"
+CURSOR_STROKE = hex_rgb(palette.CURSOR)
 #: Seconds of simulated time, not calendar time (uPlot's default x scale).
 X_SCALE = {"x": up.Scale(time=False)}
-JOINT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
-FIELD_COLORS = ("#2878ff", "#ff8c00", "#a046c8", "#00aaaa", "#c83c3c")
+JOINT_COLORS = tuple(hex_rgb(c) for c in palette.JOINTS)
+FIELD_COLORS = tuple(hex_rgb(c) for c in palette.FIELDS)
 
 
 def bucket(x: FloatArray, n: int = MAX_POINTS, how: str = "mean") -> FloatArray:
@@ -141,7 +143,10 @@ class Charts:
         )
         self.speed = gui.add_uplot(
             empty,
-            (up.Series(label="time (s)"), up.Series(label="nozzle (mm/s)", stroke="#e6338c")),
+            (
+                up.Series(label="time (s)"),
+                up.Series(label="nozzle (mm/s)", stroke=hex_rgb(palette.TRAIL)),
+            ),
             title="End-effector speed",
             scales=X_SCALE,
             axes=_axes("mm/s", None),
@@ -157,7 +162,10 @@ class Charts:
         )
         self.clearance = gui.add_uplot(
             empty,
-            (up.Series(label="time (s)"), up.Series(label="clearance (mm)", stroke="#2ca02c")),
+            (
+                up.Series(label="time (s)"),
+                up.Series(label="clearance (mm)", stroke=hex_rgb(palette.CLEARANCE)),
+            ),
             title="Exact clearance (verification pending)",
             scales=X_SCALE,
             axes=_axes("mm", None),

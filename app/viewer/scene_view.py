@@ -15,14 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
+from app.viewer import palette
 from app.viewer.editing import local_mesh
 from ff3d import transforms as tf
 from ff3d.scene import Scene
 
-WORK_SURFACE_TINT = np.array([0.55, 0.78, 1.0])
-SELECTED_TINT = np.array([1.0, 0.62, 0.2])
-WAYPOINT_RGB = np.array([30, 170, 90], dtype=np.uint8)
-SELECTED_WAYPOINT_RGB = np.array([255, 150, 30], dtype=np.uint8)
 WAYPOINT_RADIUS_M = 0.015
 
 
@@ -31,8 +28,10 @@ def node_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "_"
 
 
-def mix(rgb: tuple[float, float, float], tint: np.ndarray, amount: float) -> tuple[int, int, int]:
-    c = np.clip((1 - amount) * np.asarray(rgb, dtype=np.float64) + amount * tint, 0, 1)
+def mix(
+    rgb: tuple[float, float, float], tint: tuple[float, float, float], amount: float
+) -> tuple[int, int, int]:
+    c = np.clip((1 - amount) * np.asarray(rgb, dtype=np.float64) + amount * np.asarray(tint), 0, 1)
     r, g, b = (round(255 * float(x)) for x in c)
     return (r, g, b)
 
@@ -89,11 +88,11 @@ class SceneView:
         for o in scene.obstacles:
             key = o.geometry_key()
             if o.name == selected:
-                color = mix(o.color, SELECTED_TINT, 0.55)
+                color = mix(o.color, palette.SELECTED_TINT, 0.55)
             elif o.work_surface:
-                color = mix(o.color, WORK_SURFACE_TINT, 0.5)
+                color = mix(o.color, palette.WORK_SURFACE_TINT, 0.5)
             else:
-                color = mix(o.color, np.zeros(3), 0.0)
+                color = mix(o.color, (0.0, 0.0, 0.0), 0.0)
             d = self._drawn.get(o.name)
             if d is None or d.key != key or d.color != color:
                 if d is not None:
@@ -139,9 +138,9 @@ class SceneView:
                 self.markers.remove()
                 self.markers = None
         else:
-            colors = np.tile(WAYPOINT_RGB, (n, 1))
+            colors = np.tile(np.array(palette.WAYPOINT, dtype=np.uint8), (n, 1))
             if selected is not None and 0 <= selected < n:
-                colors[selected] = SELECTED_WAYPOINT_RGB
+                colors[selected] = palette.SELECTED_WAYPOINT
             if self.markers is None:
                 import trimesh
 
@@ -170,7 +169,7 @@ class SceneView:
             segs = np.stack([P[:-1], P[1:]], axis=1)
             if self.preview is None:
                 self.preview = self.server.scene.add_line_segments(
-                    "/path/preview", segs, (120, 200, 140), thickness=0.002
+                    "/path/preview", segs, palette.PATH_PREVIEW, thickness=0.002
                 )
             else:
                 self.preview.points = segs.astype(np.float32)

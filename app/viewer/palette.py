@@ -1,0 +1,65 @@
+"""Every colour of the app, once: the 3D view, the charts and the panel use these.
+
+RGB as 0-255 integers (what viser's scene nodes take); :func:`hex_rgb` gives the CSS
+form the charts (uPlot) and the panel's markdown take. A quantity keeps its colour
+everywhere: a protected link's min-Cx point and force arrow in the view are its force
+curve's colour in the chart, the nozzle's trail is its speed curve's.
+"""
+
+from __future__ import annotations
+
+RGB = tuple[int, int, int]
+
+
+def hex_rgb(rgb: RGB) -> str:
+    """``(40, 120, 255)`` as ``#2878ff``."""
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
+# -- the plan -----------------------------------------------------------------------------
+STREAM: RGB = (40, 120, 255)
+GUN: RGB = (70, 70, 80)
+TRAIL: RGB = (230, 60, 140)  # the nozzle's trail, and its speed chart
+PATH: RGB = (30, 170, 90)  # the planned path, and the waypoint markers on it
+DIRECTION: RGB = (120, 60, 200)  # the planned stream direction at each waypoint
+GHOST: RGB = (150, 150, 160)  # the plan with the fields off
+#: The robot of the fields-off plan: the ghost colour, translucent (RGBA in 0-1).
+GHOST_ROBOT_RGBA = (GHOST[0] / 255, GHOST[1] / 255, GHOST[2] / 255, 0.35)
+FIELD_LINK: RGB = (90, 90, 90)  # a link's P1 to its min-Cx point
+#: A colour per protected link (cycled): its min-Cx point, its arrow, its force curve.
+FIELDS: tuple[RGB, ...] = (
+    (40, 120, 255),
+    (255, 140, 0),
+    (160, 70, 200),
+    (0, 170, 170),
+    (200, 60, 60),
+)
+#: An ellipsoid's colour runs from no force through half of Kf to Kf.
+FORCE_NONE: RGB = (60, 190, 90)
+FORCE_HALF: RGB = (240, 200, 40)
+FORCE_KF: RGB = (225, 40, 40)
+
+# -- the scene being edited --------------------------------------------------------------
+#: Tints mixed into an obstacle's own colour (0-1 RGB, as scene files give colours).
+WORK_SURFACE_TINT = (0.55, 0.78, 1.0)
+SELECTED_TINT = (1.0, 0.62, 0.2)
+#: A new box, cylinder, sphere or mesh obstacle (0-1 RGB, stored in the scene).
+NEW_OBSTACLE = (0.78, 0.55, 0.35)
+WAYPOINT: RGB = PATH
+SELECTED_WAYPOINT: RGB = (255, 150, 30)
+PATH_PREVIEW: RGB = (120, 200, 140)  # straight lines between the waypoints
+LIFT: RGB = (110, 115, 125)
+
+# -- the charts and the panel ------------------------------------------------------------
+#: The six joint curves (matplotlib's first six "tab10" colours).
+JOINTS: tuple[RGB, ...] = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+)
+CLEARANCE: RGB = (44, 160, 44)
+CURSOR: RGB = (232, 89, 12)  # the playback time on the charts
+ERROR: RGB = (201, 42, 42)  # an error message in the panel
