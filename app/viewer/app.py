@@ -173,8 +173,6 @@ def summary_markdown(result: PlanResult | None, planning: bool) -> str:
         lines.append(f"min clearance **{1e3 * s['min_clearance_m']:.1f} mm** (exact)")
     elif result.verify_state == "pending":
         lines.append("min clearance: verifying…")
-    elif result.verify_state == "unavailable":
-        lines.append("min clearance: exact verification not available")
     elif result.verify_state == "failed":
         lines.append(f"min clearance: verification failed: {result.verify_message}")
     cx = ", ".join(f"{k} {v:.3f}" for k, v in s["min_cx"].items())

@@ -227,7 +227,7 @@ class Charts:
             self._set_clearance(traj)
 
     def set_verification(self, traj: Trajectory, state: str, message: str = "") -> None:
-        """The verification of the current plan finished (or cannot run): ``traj`` is
+        """The verification of the current plan finished (or failed): ``traj`` is
         the same plan with its verification."""
         with self._lock:
             self._pending = traj
@@ -239,7 +239,6 @@ class Charts:
                 return
             titles = {
                 "pending": "Exact clearance (verification pending)",
-                "unavailable": "Exact clearance (verification not available)",
                 "failed": "Exact clearance (verification failed)",
                 "off": "Exact clearance (verification off)",
             }

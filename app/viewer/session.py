@@ -1,7 +1,7 @@
 """The shared state of the browser app and the planning workers behind it.
 
-One :class:`Session` holds the scene every browser tab edits (see ``app/viewer.py`` for
-why it is shared). Edits are short and thread-safe: each replaces the frozen
+One :class:`Session` holds the scene every browser tab edits (the package's README
+section, "One scene for every tab", says why it is shared). Edits are short and thread-safe: each replaces the frozen
 :class:`~ff3d.scene.Scene` under a lock, pushes the previous one on the undo stack and
 bumps a generation counter. Nothing is planned in the caller's thread.
 
@@ -12,8 +12,8 @@ Two worker threads do the work, each on the newest input only:
   the result unless a newer edit arrived meanwhile (a stale result is dropped, never
   drawn);
 - the **checker** then plans the same scene with the fields off (what the fields avoid)
-  and runs the exact verification (:func:`ff3d.verify.verify`, when installed), and
-  publishes each as it finishes, again only while its generation is the newest.
+  and runs the exact verification (:func:`ff3d.verify.verify`), and publishes each as
+  it finishes, again only while its generation is the newest.
 
 Listeners get ``(result, what)`` with ``what`` one of ``"plan"``, ``"compare"``,
 ``"verify"``; they run on the worker threads and must draw quickly.
@@ -32,14 +32,15 @@ from typing import Any, Literal
 from ff3d.errors import report
 from ff3d.planner import plan, prepare
 from ff3d.scene import Scene, scene_from_dict, scene_to_dict
-from ff3d.trajectory import PreparedPlan, Trajectory
+from ff3d.trajectory import PreparedPlan, Trajectory, Verification
+from ff3d.verify import verify
 
 log = logging.getLogger(__name__)
 
 #: Undo history kept per session (edits; a drag counts once).
 MAX_UNDO = 200
 
-VerifyState = Literal["off", "pending", "done", "unavailable", "failed"]
+VerifyState = Literal["off", "pending", "done", "failed"]
 Listener = Callable[["PlanResult", str], None]
 SceneListener = Callable[[Scene, int], None]
 
@@ -72,9 +73,9 @@ class PlanResult:
         error: why there is no plan (the scene cannot be planned), for the user.
         compare: the same scene planned with the force fields off (None until the
             checker gets to it, or if that plan failed).
-        verify_state: ``pending`` until the exact check ran, then ``done``;
-            ``unavailable`` without ``ff3d.verify``; ``failed`` with ``verify_message``.
-        verify_message: why the verification failed or is unavailable.
+        verify_state: ``pending`` until the exact check ran, then ``done``, or
+            ``failed`` with ``verify_message``; ``off`` if the session does not verify.
+        verify_message: why the verification failed.
         plan_time_s: wall time of prepare + plan, s.
         edited_at: ``time.perf_counter()`` of the edit that made this generation.
     """
@@ -91,7 +92,7 @@ class PlanResult:
     edited_at: float = 0.0
 
     @property
-    def verification(self) -> Any:
+    def verification(self) -> Verification | None:
         return None if self.traj is None else self.traj.verification
 
 
@@ -106,21 +107,13 @@ def min_waypoints_message(scene: Scene) -> str | None:
     )
 
 
-def _load_verify() -> tuple[Callable[..., Any] | None, str]:
-    try:
-        from ff3d.verify import verify  # the exact check (another module's work)
-    except ImportError as e:
-        return None, f"exact verification is not available ({e})"
-    return verify, ""
-
-
 class Session:
     """The scene being edited, its undo history and its newest plan.
 
     Args:
         scene: the starting scene.
         compare: also plan every generation with the fields off.
-        verify: run the exact verification after every plan (when available).
+        verify: run the exact verification after every plan.
         start: start the worker threads now (tests may start them later).
     """
 
@@ -183,10 +176,6 @@ class Session:
         with self._cond:
             return bool(self._redo)
 
-    def undo_label(self) -> str | None:
-        with self._cond:
-            return self._undo[-1][1] if self._undo else None
-
     def edited_at(self, generation: int) -> float:
         with self._cond:
             return self._edited_at.get(generation, 0.0)
@@ -244,11 +233,6 @@ class Session:
         """Replace the whole scene (undoable)."""
         return self.edit(lambda _: scene, label)
 
-    def end_coalescing(self) -> None:
-        """The current drag or slide ended: the next edit is a new undo step."""
-        with self._cond:
-            self._coalesce = None
-
     def undo(self) -> bool:
         """Go back one edit; False if there is nothing to undo."""
         with self._cond:
@@ -272,21 +256,6 @@ class Session:
             gen = self._commit(scene, f"redo {label}")
         self._notify_scene(scene, gen)
         return True
-
-    def replan(self) -> int:
-        """Plan the current scene again (a new generation, no undo step)."""
-        with self._cond:
-            gen = self._commit(self._scene, "replan")
-        return gen
-
-    def set_compare(self, enabled: bool) -> None:
-        """Plan with the fields off too (from now; the current plan is re-checked)."""
-        with self._cond:
-            self.compare_enabled = enabled
-            if enabled and self._latest is not None and self._latest.traj is not None:
-                if self._latest.compare is None:
-                    self._check_box = self._latest
-                    self._cond.notify_all()
 
     def _commit(self, scene: Scene, label: str) -> int:
         self._scene = scene
@@ -399,44 +368,42 @@ class Session:
         )
 
     def _check_loop(self) -> None:
-        verify_fn: Callable[..., Any] | None = None
-        verify_why = ""
-        loaded = False
-        while True:
-            with self._cond:
-                while not self._closed and self._check_box is None:
-                    self._cond.wait()
-                if self._closed:
-                    return
-                job, self._check_box = self._check_box, None
-            assert job is not None and job.traj is not None and job.prepared is not None
-            if self.compare_enabled and job.compare is None:
-                try:
-                    off = job.scene.replace(
-                        planner=dataclasses.replace(job.scene.planner, fields=False)
-                    )
-                    cmp = plan(off, prepared=dataclasses.replace(job.prepared, scene=off))
-                except Exception as e:
-                    describe_error(e)
-                    cmp = None
-                if cmp is not None and not self._publish(job.generation, compare=cmp):
-                    continue
-            if job.verify_state != "pending":
-                continue
-            if not loaded:
-                verify_fn, verify_why = _load_verify()
-                loaded = True
-            if verify_fn is None:
-                self._publish(job.generation, verify_state="unavailable", verify_message=verify_why)
-                continue
-            try:
-                v = verify_fn(job.traj, job.prepared)
-            except Exception as e:
-                self._publish(
-                    job.generation, verify_state="failed", verify_message=describe_error(e)
-                )
-                continue
-            self._publish(job.generation, verification=v, verify_state="done")
+        while (job := self._next_check()) is not None:
+            if self.compare_enabled and job.compare is None and not self._compare(job):
+                continue  # superseded meanwhile
+            if job.verify_state == "pending":
+                self._verify(job)
+
+    def _next_check(self) -> PlanResult | None:
+        """The newest plan waiting for its comparison and check (None: closed)."""
+        with self._cond:
+            while not self._closed and self._check_box is None:
+                self._cond.wait()
+            if self._closed:
+                return None
+            job, self._check_box = self._check_box, None
+        assert job is not None and job.traj is not None and job.prepared is not None
+        return job
+
+    def _compare(self, job: PlanResult) -> bool:
+        """Plan ``job``'s scene with the fields off and publish it; False if stale."""
+        assert job.prepared is not None
+        try:
+            off = job.scene.replace(planner=dataclasses.replace(job.scene.planner, fields=False))
+            cmp = plan(off, prepared=dataclasses.replace(job.prepared, scene=off))
+        except Exception as e:  # no comparison (a bug is logged); the check goes on
+            describe_error(e)
+            return True
+        return self._publish(job.generation, compare=cmp)
+
+    def _verify(self, job: PlanResult) -> None:
+        assert job.traj is not None and job.prepared is not None
+        try:
+            v = verify(job.traj, job.prepared)
+        except Exception as e:
+            self._publish(job.generation, verify_state="failed", verify_message=describe_error(e))
+            return
+        self._publish(job.generation, verification=v, verify_state="done")
 
     def _publish(self, gen: int, *, verification: Any = None, **changes: Any) -> bool:
         """Update the newest result if it still is ``gen``; False if it is stale."""
