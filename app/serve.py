@@ -8,38 +8,9 @@ runs in worker processes, so neither server waits on the other.
 
 from __future__ import annotations
 
-import contextlib
-import signal
-import threading
-from collections.abc import Iterator
-from types import FrameType
-from typing import Any
-
-from app.api import DEFAULT_HOST, ApiSettings, create_api
-
-
-class _Stop(Exception):
-    """SIGTERM, after uvicorn's graceful shutdown."""
-
-
-def _stop(signum: int, frame: FrameType | None) -> None:
-    raise _Stop
-
-
-@contextlib.contextmanager
-def stopped_by_signals() -> Iterator[None]:
-    """Return normally once uvicorn has shut down for SIGINT or SIGTERM (it re-raises the
-    signal it caught when it is done; here that ends the run instead of the process)."""
-    previous: Any = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _stop)
-    try:
-        yield
-    except (KeyboardInterrupt, _Stop):
-        pass
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+from app.api import ApiSettings, create_api
+from app.defaults import DEFAULT_HOST
+from app.signals import stopped_by_signals
 
 
 def run_serve(

@@ -20,45 +20,42 @@ import pytest
 import trimesh
 from fastapi.testclient import TestClient
 
-from app.api import ENV_VARS, ApiSettings, create_api
-from app.jobs import PlanLimits, plan_item, verify_available
-from app.schemas import (
+from app.api import ApiSettings, create_api
+from app.api.errors import ErrorResponse
+from app.api.examples import (
     EXAMPLE_BATCH_RESPONSE,
+    EXAMPLE_ERROR,
+    EXAMPLE_HEALTH,
     EXAMPLE_JOB,
+    EXAMPLE_JOB_CANCELLED,
+    EXAMPLE_JOB_CREATED,
     EXAMPLE_PLAN,
+    EXAMPLE_ROBOTS,
+    EXAMPLE_SCENES,
     EXAMPLE_SUMMARY_RESPONSE,
+)
+from app.api.planning import plan_item
+from app.api.pool import WARM_UP_SCENE
+from app.api.schemas import (
     BatchResponse,
+    Health,
     JobStatus,
     PlanRequest,
     PlanResponse,
     PlanSummaryResponse,
+    RobotList,
+    SceneList,
 )
+from app.api.settings import ENV_VARS, PlanLimits
 from ff3d.data import list_scenes
+from ff3d.errors import InputError, MeshError, PlanError, SceneError
+from ff3d.scene import FORMAT, FORMAT_V1, scene_from_dict
 
 NAMED = "case1_ceiling"
 
-#: A ceiling over the robot, a duct beside the path; 0.2 m of path: about 67 steps.
-SCENE: dict[str, Any] = {
-    "format": "ff3d-scene/1",
-    "name": "api-test",
-    "robot": {"base": {"xyz": [0.0, 0.0, 2.0]}, "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0]},
-    "stream": {"length": 0.3},
-    "planner": {"speed": 0.03, "dt": 0.1},
-    "obstacles": [
-        {
-            "name": "ceiling",
-            "box": {"size": [3.0, 3.0, 0.2]},
-            "pose": {"xyz": [0.3, 0.0, 3.07]},
-            "work_surface": True,
-        },
-        {
-            "name": "duct",
-            "cylinder": {"radius": 0.12, "length": 3.0},
-            "pose": {"xyz": [0.3, -0.45, 2.8], "rpy": [0.0, 1.5708, 0.0]},
-        },
-    ],
-    "path": {"surface": "ceiling", "waypoints": [[0.25, -0.1, 2.97], [0.25, 0.1, 2.97]]},
-}
+#: The workers' warm-up scene: a ceiling over the robot, a duct beside the path; 0.2 m
+#: of path, 67 steps.
+SCENE: dict[str, Any] = WARM_UP_SCENE
 
 
 def scene(**changes: Any) -> dict[str, Any]:
@@ -70,7 +67,7 @@ def scene(**changes: Any) -> dict[str, Any]:
 
 def slow_scene() -> dict[str, Any]:
     """About 1000 steps: long enough that a job of many is still running when asked."""
-    return scene(planner={"speed": 0.01, "dt": 0.02})
+    return scene(planner={"speed_mps": 0.01, "dt_s": 0.02})
 
 
 def beam_scene(**changes: Any) -> dict[str, Any]:
@@ -153,9 +150,9 @@ def wait_finished(client: TestClient, job_id: str) -> list[dict[str, Any]]:
 def test_health_reports_workers_and_limits(client: TestClient) -> None:
     r = client.get("/health")
     assert r.status_code == 200
-    h = r.json()
-    assert h["status"] == "ok" and h["workers"] == 2 and h["pool_ready"] is True
-    assert set(h["limits"]) == set(ENV_VARS)
+    h = Health.model_validate(r.json())
+    assert h.status == "ok" and h.workers == 2 and h.pool_ready is True
+    assert set(h.limits) == set(ENV_VARS)
 
 
 def test_robots_lists_the_denso_arms(client: TestClient) -> None:
@@ -177,7 +174,7 @@ def test_scene_document_plans_like_the_scene_by_name(client: TestClient) -> None
     r = client.get(f"/scenes/{NAMED}")
     assert r.status_code == 200
     doc = r.json()
-    assert doc["format"] == "ff3d-scene/1" and doc["name"] == NAMED
+    assert doc["format"] == FORMAT and doc["name"] == NAMED
     by_name = post_plan(client, {"scene": NAMED, "summary_only": True, "verify": False})
     inline = post_plan(client, {"scene": doc, "summary_only": True, "verify": False})
     assert by_name.status_code == inline.status_code == 200
@@ -260,7 +257,15 @@ def test_openapi_examples_are_valid() -> None:
     assert PlanResponse.model_validate(EXAMPLE_PLAN).model_dump(mode="json") == EXAMPLE_PLAN
     PlanSummaryResponse.model_validate(EXAMPLE_SUMMARY_RESPONSE)
     BatchResponse.model_validate(EXAMPLE_BATCH_RESPONSE)
-    JobStatus.model_validate(EXAMPLE_JOB)
+    for job in (EXAMPLE_JOB, EXAMPLE_JOB_CREATED, EXAMPLE_JOB_CANCELLED):
+        JobStatus.model_validate(job)
+    Health.model_validate(EXAMPLE_HEALTH)
+    RobotList.model_validate(EXAMPLE_ROBOTS)
+    SceneList.model_validate(EXAMPLE_SCENES)
+    ErrorResponse.model_validate(EXAMPLE_ERROR)
+    # the inline scene example is a scene the engine reads
+    inline = spec["paths"]["/plan"]["post"]["requestBody"]["content"]["application/json"]
+    scene_from_dict(inline["examples"]["inline scene"]["value"]["scene"])
 
 
 # ---------------------------------------------------------------------------------------
@@ -303,8 +308,7 @@ def test_plan_full_shapes(client: TestClient) -> None:
     assert math.isclose(p.time[1] - p.time[0], p.dt_s, rel_tol=1e-12)
     for d in p.stream_dir:
         assert math.isclose(math.hypot(*d), 1.0, rel_tol=1e-9)
-    if verify_available():
-        assert p.clearance_m is not None and len(p.clearance_m) == T
+    assert p.clearance_m is not None and len(p.clearance_m) == T
 
 
 def test_plan_parameter_overrides_apply(client: TestClient) -> None:
@@ -312,8 +316,8 @@ def test_plan_parameter_overrides_apply(client: TestClient) -> None:
     body = {
         "scene": SCENE,
         "parameters": {
-            "planner": {"dt": 0.05, "speed": 0.02},
-            "stream": {"length": 0.32},
+            "planner": {"dt_s": 0.05, "speed_mps": 0.02},
+            "stream": {"length_m": 0.32},
         },
     }
     r = post_plan(client, body)
@@ -323,6 +327,29 @@ def test_plan_parameter_overrides_apply(client: TestClient) -> None:
     assert p.summary.completed and p.summary.path_length_m == base.summary.path_length_m
     # the spot moves speed * dt per step
     assert p.summary.steps == math.floor(p.summary.path_length_m / (0.02 * 0.05) + 1e-9) + 1
+
+
+def test_old_override_names_are_refused_naming_the_field(client: TestClient) -> None:
+    """One name per quantity: the override keys are the scene file's (``ff3d-scene/2``)."""
+    for group, old in (("planner", "speed"), ("planner", "dt"), ("stream", "length")):
+        r = post_plan(client, {"scene": SCENE, "parameters": {group: {old: 0.05}}})
+        assert r.status_code == 422, r.text
+        assert first_loc(r) == ["body", "parameters", group, old]
+
+
+def test_a_v1_scene_document_takes_the_overrides(client: TestClient) -> None:
+    """An inline ``ff3d-scene/1`` document (old key names) is read as the engine reads
+    such a file, and the overrides (new names) apply onto it."""
+    v1 = scene(format=FORMAT_V1, stream={"length": 0.3}, planner={"speed": 0.03, "dt": 0.1})
+    body = {
+        "scene": v1,
+        "parameters": {"planner": {"speed_mps": 0.02}, "stream": {"length_m": 0.32}},
+    }
+    r = post_plan(client, {**body, "verify": False})
+    assert r.status_code == 200, r.text
+    p = PlanResponse.model_validate(r.json())
+    assert p.dt_s == 0.1 and p.stream_length_m == 0.32
+    assert p.summary.steps == math.floor(p.summary.path_length_m / (0.02 * 0.1) + 1e-9) + 1
 
 
 def test_plan_field_override_changes_the_force(client: TestClient) -> None:
@@ -366,7 +393,6 @@ def test_ik_failure_is_a_200_result(client: TestClient) -> None:
     assert len(full.time) == s["steps"]
 
 
-@pytest.mark.skipif(not verify_available(), reason="ff3d.verify (the exact check) is missing")
 def test_collisions_are_a_200_result(client: TestClient) -> None:
     r = post_plan(client, {"scene": beam_scene(planner={"fields": False}), "summary_only": True})
     assert r.status_code == 200
@@ -410,13 +436,13 @@ def nan_body(body: dict[str, Any]) -> str:
     ("body", "loc"),
     [
         # NaN
-        ({"scene": SCENE, "parameters": {"planner": {"dt": math.nan}}}, ["body", "parameters", "planner", "dt"]),
-        ({"scene": scene(planner={"dt": math.nan})}, ["body", "scene", "planner", "dt"]),
+        ({"scene": SCENE, "parameters": {"planner": {"dt_s": math.nan}}}, ["body", "parameters", "planner", "dt_s"]),
+        ({"scene": scene(planner={"dt_s": math.nan})}, ["body", "scene", "planner", "dt_s"]),
         ({"scene": SCENE, "waypoints": [[0.25, 0.0, 2.97], [0.25, math.nan, 2.97]]}, ["body", "waypoints", 1, 1]),
-        ({"scene": SCENE, "parameters": {"stream": {"length": math.inf}}}, ["body", "parameters", "stream", "length"]),
+        ({"scene": SCENE, "parameters": {"stream": {"length_m": math.inf}}}, ["body", "parameters", "stream", "length_m"]),
         # negative dt, out-of-range parameters
-        ({"scene": SCENE, "parameters": {"planner": {"dt": -0.1}}}, ["body", "parameters", "planner", "dt"]),
-        ({"scene": scene(planner={"dt": -0.1})}, ["body", "scene", "planner", "dt"]),
+        ({"scene": SCENE, "parameters": {"planner": {"dt_s": -0.1}}}, ["body", "parameters", "planner", "dt_s"]),
+        ({"scene": scene(planner={"dt_s": -0.1})}, ["body", "scene", "planner", "dt_s"]),
         ({"scene": SCENE, "parameters": {"fields": {"stream": {"kp": 0.5}}}}, ["body", "parameters", "fields", "stream", "kp"]),
         ({"scene": SCENE, "parameters": {"planner": {"moment_mode": "maybe"}}}, ["body", "parameters", "planner", "moment_mode"]),
         ({"scene": SCENE, "parameters": {"fields": {"elbow": {"kf": 1.0}}}}, ["body", "parameters", "fields", "elbow"]),
@@ -439,7 +465,7 @@ def nan_body(body: dict[str, Any]) -> str:
         ({"scene": ""}, ["body", "scene"]),
         ({"scene": SCENE, "bogus": 1}, ["body", "bogus"]),
         ({"waypoints": [[0, 0, 0]]}, ["body", "scene"]),
-        ({"scene": SCENE, "parameters": {"planner": {"dt": "fast"}}}, ["body", "parameters", "planner", "dt"]),
+        ({"scene": SCENE, "parameters": {"planner": {"dt_s": "fast"}}}, ["body", "parameters", "planner", "dt_s"]),
     ],
 )  # fmt: skip
 def test_invalid_input_is_422_naming_the_field(
@@ -484,7 +510,7 @@ def test_malformed_and_non_json_bodies_are_4xx(client: TestClient) -> None:
 
 
 def test_too_many_steps_is_422(limited: TestClient) -> None:
-    r = post_plan(limited, {"scene": scene(planner={"speed": 0.001, "dt": 0.05})})
+    r = post_plan(limited, {"scene": scene(planner={"speed_mps": 0.001, "dt_s": 0.05})})
     assert r.status_code == 422
     d = detail(r)[0]
     assert d["loc"] == ["body", "scene", "path"] and d["type"] == "limit_exceeded"
@@ -561,12 +587,12 @@ def test_settings_from_environment() -> None:
 def test_batch_results_in_order_and_isolated(client: TestClient) -> None:
     far = [[0.25, 0.0, 2.97], [1.6, 0.0, 2.97]]
     items: list[Any] = [
-        {"scene": SCENE, "parameters": {"planner": {"speed": 0.02}}, "summary_only": True},
+        {"scene": SCENE, "parameters": {"planner": {"speed_mps": 0.02}}, "summary_only": True},
         {"scene": "no_such_scene"},
-        {"scene": SCENE, "parameters": {"planner": {"dt": -1.0}}},
+        {"scene": SCENE, "parameters": {"planner": {"dt_s": -1.0}}},
         {"scene": SCENE, "waypoints": far, "summary_only": True},
-        {"scene": SCENE, "parameters": {"planner": {"dt": "NaN"}}},
-        {"scene": SCENE, "parameters": {"planner": {"speed": 0.04}}, "summary_only": True},
+        {"scene": SCENE, "parameters": {"planner": {"dt_s": "NaN"}}},
+        {"scene": SCENE, "parameters": {"planner": {"speed_mps": 0.04}}, "summary_only": True},
         "not an object",
         {"scene": SCENE},
     ]
@@ -604,7 +630,7 @@ def test_job_progress_and_result(client: TestClient) -> None:
     items = [
         {
             "scene": SCENE,
-            "parameters": {"planner": {"speed": 0.01 + 0.005 * i}},
+            "parameters": {"planner": {"speed_mps": 0.01 + 0.005 * i}},
             "summary_only": True,
         }
         for i in range(6)
@@ -690,22 +716,53 @@ def test_unexpected_errors_are_a_clear_500_without_traceback() -> None:
     assert "secret" not in r.text and "Traceback" not in r.text
 
 
-def test_worker_turns_an_unexpected_error_into_a_500_result(
-    monkeypatch: pytest.MonkeyPatch,
+@pytest.mark.parametrize("error", [ZeroDivisionError("inside"), ValueError("bare")])
+def test_worker_turns_a_bug_into_a_logged_500_result(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture, error: Exception
 ) -> None:
-    import app.jobs as jobs
+    """Anything that is not an InputError is a bug, a bare ValueError too: logged with
+    its traceback, a short 500, and the next plan works."""
 
     def broken(*a: Any, **k: Any) -> None:
-        raise ZeroDivisionError("inside the planner")
+        raise error
 
     monkeypatch.setattr("ff3d.planner.plan", broken)
-    r = jobs.plan_item({"scene": SCENE}, PlanLimits())
+    with caplog.at_level("ERROR", logger="ff3d.api"):
+        r = plan_item({"scene": SCENE}, PlanLimits())
     assert r.status_code == 500
-    body = json.loads(r.body)
-    assert body["detail"][0]["type"] == "internal_error"
-    assert "ZeroDivisionError" in body["detail"][0]["msg"] and "Traceback" not in r.body.decode()
+    (d,) = json.loads(r.body)["detail"]
+    assert d["type"] == "internal_error" and type(error).__name__ in d["msg"]
+    assert "Traceback" not in r.body.decode()
+    assert "Traceback" in caplog.text and type(error).__name__ in caplog.text
     monkeypatch.undo()
     assert plan_item({"scene": SCENE, "summary_only": True}, PlanLimits()).status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("error", "loc"),
+    [
+        (MeshError("the file holds no triangles"), ["body", "scene"]),
+        (PlanError("nothing to plan"), ["body", "scene", "path"]),
+        (SceneError("planner.dt_s", "too fine"), ["body", "parameters", "planner", "dt_s"]),
+        (SceneError("fields[0].kf", "too strong"), ["body", "scene", "fields", 0, "kf"]),
+    ],
+    ids=["MeshError", "PlanError", "overridden field", "scene field"],
+)
+def test_every_engine_input_error_is_a_422_at_its_field(
+    monkeypatch: pytest.MonkeyPatch, error: InputError, loc: list[Any]
+) -> None:
+    """The engine's InputError, of any kind, is the user's: a 422, by its type and its
+    field, never a 500."""
+
+    def refuses(*a: Any, **k: Any) -> None:
+        raise error
+
+    monkeypatch.setattr("ff3d.planner.prepare", refuses)
+    body = {"scene": SCENE, "parameters": {"planner": {"dt_s": 0.05}}}
+    r = plan_item(body, PlanLimits())
+    assert r.status_code == 422
+    (d,) = json.loads(r.body)["detail"]
+    assert d["loc"] == loc and d["type"] == "invalid_scene" and error.message in d["msg"]
 
 
 def test_a_dead_worker_is_replaced() -> None:

@@ -13,23 +13,10 @@ import pytest
 import uvicorn
 
 from app.api import ApiSettings, create_api
-from app.schemas import BatchResponse, PlanResponse, PlanSummaryResponse
+from app.api.pool import WARM_UP_SCENE
+from app.api.schemas import BatchResponse, PlanResponse, PlanSummaryResponse
 
-SCENE: dict[str, Any] = {
-    "format": "ff3d-scene/1",
-    "name": "server-test",
-    "robot": {"base": {"xyz": [0.0, 0.0, 2.0]}, "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0]},
-    "stream": {"length": 0.3},
-    "obstacles": [
-        {
-            "name": "ceiling",
-            "box": {"size": [3.0, 3.0, 0.2]},
-            "pose": {"xyz": [0.3, 0.0, 3.07]},
-            "work_surface": True,
-        }
-    ],
-    "path": {"surface": "ceiling", "waypoints": [[0.25, -0.1, 2.97], [0.25, 0.1, 2.97]]},
-}
+SCENE = WARM_UP_SCENE
 
 
 @pytest.fixture(scope="module")
@@ -66,10 +53,10 @@ def test_health_plan_and_batch_over_http(base_url: str) -> None:
 
         speeds = [0.02, 0.03, 0.04, 0.05]
         items: list[dict[str, Any]] = [
-            {"scene": SCENE, "parameters": {"planner": {"speed": v}}, "summary_only": True}
+            {"scene": SCENE, "parameters": {"planner": {"speed_mps": v}}, "summary_only": True}
             for v in speeds
         ]
-        items.insert(2, {"scene": SCENE, "parameters": {"planner": {"dt": 0.0}}})
+        items.insert(2, {"scene": SCENE, "parameters": {"planner": {"dt_s": 0.0}}})
         r = http.post("/plans", json={"items": items})
         assert r.status_code == 200
         batch = BatchResponse.model_validate(r.json())

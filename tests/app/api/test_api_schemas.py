@@ -10,28 +10,22 @@ from typing import Any
 
 import pytest
 
-from app.schemas import PlanResponse, PlanSummary, PlanSummaryResponse, plan_json
+from app.api.pool import WARM_UP_SCENE
+from app.api.schemas import PlanResponse, PlanSummary, PlanSummaryResponse, plan_json
 from ff3d.export import plan_to_dict
 from ff3d.planner import plan
 from ff3d.scene import scene_from_dict
 
-DOC = Path(__file__).resolve().parents[2] / "docs" / "plan-format.md"
+DOC = Path(__file__).resolve().parents[3] / "docs" / "plan-format.md"
 
+#: The workers' warm-up scene with a beam hanging across the path (its collisions fill
+#: the verification keys).
 SCENE: dict[str, Any] = {
-    "format": "ff3d-scene/1",
-    "name": "schema-test",
-    "robot": {"base": {"xyz": [0.0, 0.0, 2.0]}, "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0]},
-    "stream": {"length": 0.3},
+    **WARM_UP_SCENE,
     "obstacles": [
-        {
-            "name": "ceiling",
-            "box": {"size": [3.0, 3.0, 0.2]},
-            "pose": {"xyz": [0.3, 0.0, 3.07]},
-            "work_surface": True,
-        },
+        *WARM_UP_SCENE["obstacles"],
         {"name": "beam", "box": {"size": [0.05, 0.02, 0.1]}, "pose": {"xyz": [0.25, 0.0, 2.8]}},
     ],
-    "path": {"surface": "ceiling", "waypoints": [[0.25, -0.1, 2.97], [0.25, 0.1, 2.97]]},
 }
 
 
@@ -53,8 +47,6 @@ def doc_keys() -> tuple[list[str], list[str]]:
 
 @pytest.fixture(scope="module", params=[True, False], ids=["verified", "unverified"])
 def cli_plan(request: pytest.FixtureRequest) -> dict[str, Any]:
-    if request.param:
-        pytest.importorskip("ff3d.verify")
     traj = plan(scene_from_dict(SCENE), verify=request.param)
     return json.loads(json.dumps(plan_to_dict(traj), allow_nan=False))
 

@@ -14,9 +14,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-pytest.importorskip("app.viewer", reason="the browser app (app.viewer) is not there yet")
-
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def free_port() -> int:

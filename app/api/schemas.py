@@ -1,13 +1,16 @@
-"""The REST API's JSON: request bodies, the plan (``docs/plan-format.md``, the same JSON
-``ff3d plan --out`` writes), batches, jobs and errors, as pydantic models.
+"""The REST API's JSON as pydantic models: request bodies, the plan (the same JSON
+``ff3d plan --out`` writes, ``docs/plan-format.md``), batches, jobs and the data
+endpoints' answers.
 
 This is the app side's only JSON <-> array code: :func:`plan_json` turns a
-:class:`~ff3d.planner.Trajectory` into response bytes through
+:class:`~ff3d.trajectory.Trajectory` into response bytes through
 :func:`ff3d.export.plan_to_dict` (the CLI's writer) and validates them against
 :class:`PlanResponse` on the way. SI units throughout: m, rad, s.
 
 Request models check types (finite numbers, known keys); ranges are checked by the
 engine's own scene validation, so a body and a scene file are held to the same rules.
+The ``parameters`` model is generated from the engine's parameter table
+(:mod:`app.api.overrides`). Error bodies are :class:`app.api.errors.ErrorResponse`.
 """
 
 from __future__ import annotations
@@ -15,16 +18,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    FiniteFloat,
-    WithJsonSchema,
-    field_validator,
-)
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validator
 
-PLAN_FORMAT = "ff3d-plan/1"
+from app.api.errors import ErrorResponse
+from app.api.examples import PLAN_EXAMPLES
+from app.api.overrides import Parameters
+from ff3d.export import PLAN_FORMAT, plan_summary, plan_to_dict
 
 #: How deeply an inline scene document may nest (a real one nests about 5 levels).
 MAX_DOCUMENT_DEPTH = 32
@@ -33,6 +32,7 @@ Vec3 = tuple[float, float, float]
 Row4 = tuple[float, float, float, float]
 Matrix4 = tuple[Row4, Row4, Row4, Row4]
 Branch = Literal["spring", "repulsive", "sum"]
+PlanFormat = Literal[PLAN_FORMAT]  # type: ignore[valid-type]  # the one format string
 
 
 class _Request(BaseModel):
@@ -43,44 +43,6 @@ class _Response(BaseModel):
     # Keys beyond the contract are kept (not dropped), so the API never hides what the
     # CLI writes; tests assert there are none.
     model_config = ConfigDict(extra="allow")
-
-
-# ---------------------------------------------------------------------------------------
-# errors
-
-
-class ErrorItem(BaseModel):
-    """One problem: where (``loc``, e.g. ``["body", "scene", "planner", "dt"]``), what
-    (``msg``) and a machine-readable ``type``."""
-
-    loc: list[str | int]
-    msg: str
-    type: str
-
-
-class ErrorResponse(BaseModel):
-    """Every error the API returns (4xx and 5xx) has this shape."""
-
-    detail: list[ErrorItem]
-
-    model_config = ConfigDict(
-        json_schema_extra={
-            "example": {
-                "detail": [
-                    {
-                        "loc": ["body", "parameters", "planner", "dt"],
-                        "msg": "must be > 0, got -0.1",
-                        "type": "invalid_scene",
-                    }
-                ]
-            }
-        }
-    )
-
-
-def error_body(loc: list[str | int], msg: str, type: str) -> dict[str, Any]:
-    """The ``{"detail": [...]}`` body of one error."""
-    return {"detail": [{"loc": list(loc), "msg": msg, "type": type}]}
 
 
 # ---------------------------------------------------------------------------------------
@@ -137,52 +99,12 @@ def _depth(value: Any) -> int:
     return deepest
 
 
-class PlannerParams(_Request):
-    """Planner overrides (paper section 4); ranges as in scene files."""
-
-    speed: FiniteFloat | None = Field(None, description="spot speed along the path, m/s")
-    dt: FiniteFloat | None = Field(None, description="step, s")
-    km: FiniteFloat | None = Field(None, description="the stream's mass factor Km (eq. 18)")
-    ksp: FiniteFloat | None = Field(None, description="restoring spring Ksp (eq. 13)")
-    moment_mode: Literal["switch", "sum"] | None = Field(
-        None, description="eq. 14: `switch` (spring only without force) or `sum`"
-    )
-    fields: bool | None = Field(None, description="false plans with the force fields off")
-
-
-class StreamParams(_Request):
-    """Stream-link overrides."""
-
-    length: FiniteFloat | None = Field(None, description="nozzle to spot, m")
-    spot_margin: FiniteFloat | None = Field(
-        None, description="the stream's second focus stops this far short of the spot, m"
-    )
-
-
-class FieldParams(_Request):
-    """Overrides of one protected link's force field (eqs 1-8)."""
-
-    kf: FiniteFloat | None = Field(None, description="maximum repulsive force")
-    kp: FiniteFloat | None = Field(None, description="D_min ratio, > 1")
-    er: FiniteFloat | None = Field(None, description="D_max - D_min ratio Er")
-
-
-class Parameters(_Request):
-    """Parameter overrides applied onto the scene, then validated like a scene file."""
-
-    planner: PlannerParams | None = None
-    stream: StreamParams | None = None
-    fields: dict[str, FieldParams] | None = Field(
-        None, description="by protected-link name (`stream`, `forearm`, `upper_arm`, ...)"
-    )
-
-
 class PlanRequest(_Request):
     """One plan: a scene, optional waypoint and parameter overrides, what to return."""
 
     scene: Annotated[Any, WithJsonSchema(_SCENE_SCHEMA)]
     waypoints: Annotated[list[Any] | None, WithJsonSchema(_WAYPOINTS_SCHEMA)] = None
-    parameters: Parameters | None = None
+    parameters: Parameters | None = None  # type: ignore[valid-type]  # generated
     summary_only: bool = Field(
         False, description="return only the summary, not the per-step arrays"
     )
@@ -209,6 +131,18 @@ class PlanRequest(_Request):
             f"expected a scene name or a scene document (an object), got {type(v).__name__}"
         )
 
+    def as_item(self) -> dict[str, Any]:
+        """The request as a worker plans it (plain data: it is sent to another process)."""
+        return {
+            "scene": self.scene,
+            "waypoints": self.waypoints,
+            "parameters": None
+            if self.parameters is None
+            else self.parameters.model_dump(exclude_none=True),
+            "summary_only": self.summary_only,
+            "verify": self.verify,
+        }
+
     @field_validator("waypoints")
     @classmethod
     def _shallow(cls, v: list[Any] | None) -> list[Any] | None:
@@ -218,19 +152,7 @@ class PlanRequest(_Request):
 
     model_config = ConfigDict(
         extra="forbid",
-        json_schema_extra={
-            "examples": [
-                {"scene": "case1_ceiling", "summary_only": True},
-                {
-                    "scene": "case1_ceiling",
-                    "waypoints": [[0.25, -0.35, 2.97], [0.25, 0.35, 2.97], [0.45, 0.35, 2.97]],
-                    "parameters": {
-                        "planner": {"speed": 0.05, "dt": 0.05},
-                        "fields": {"stream": {"kf": 60.0}},
-                    },
-                },
-            ]
-        },
+        json_schema_extra={"examples": [ex["value"] for ex in PLAN_EXAMPLES.values()][:2]},
     )
 
 
@@ -311,7 +233,7 @@ class PlanSummary(_Response):
 class PlanSummaryResponse(_Response):
     """``summary_only: true``: the plan's identity and summary, no per-step arrays."""
 
-    format: Literal["ff3d-plan/1"]
+    format: PlanFormat
     scene: str
     summary: PlanSummary
 
@@ -319,7 +241,7 @@ class PlanSummaryResponse(_Response):
 class PlanResponse(_Response):
     """The plan file ``ff3d-plan/1``: T steps, F protected links, rows are steps."""
 
-    format: Literal["ff3d-plan/1"]
+    format: PlanFormat
     scene: str
     robot_urdf: str
     base_pose: Matrix4 = Field(description="T_world_base")
@@ -393,7 +315,6 @@ class Health(BaseModel):
     version: str
     workers: int
     pool_ready: bool
-    verify_available: bool
     limits: dict[str, int]
 
 
@@ -428,9 +349,8 @@ class SceneList(BaseModel):
 
 
 def plan_dict(traj: Any, *, summary_only: bool = False) -> dict[str, Any]:
-    """The plan JSON of a :class:`~ff3d.planner.Trajectory` as a dict (the CLI's writer)."""
-    from ff3d.export import plan_summary, plan_to_dict
-
+    """The plan JSON of a :class:`~ff3d.trajectory.Trajectory` as a dict (the CLI's
+    writer)."""
     if summary_only:
         return {"format": PLAN_FORMAT, "scene": traj.scene.name, "summary": plan_summary(traj)}
     return plan_to_dict(traj)
@@ -469,109 +389,3 @@ def batch_json(results: Sequence[tuple[int, bytes] | None]) -> bytes:
         len(results) - ok - failed,
     )
     return head + b",".join(parts) + b"]}"
-
-
-# ---------------------------------------------------------------------------------------
-# examples for the OpenAPI page (the tests validate each against its model)
-
-_I4 = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-
-EXAMPLE_SUMMARY: dict[str, Any] = {
-    "scene": "case1_ceiling",
-    "fields": True,
-    "steps": 2,
-    "planned_steps": 2,
-    "completed": True,
-    "sim_time_s": 0.1,
-    "compute_time_s": 0.004,
-    "path_length_m": 0.003,
-    "spot_travel_m": 0.003,
-    "max_spot_path_error_m": 0.0,
-    "spot_speed_min_mps": 0.03,
-    "spot_speed_max_mps": 0.03,
-    "nozzle_speed_max_mps": 0.03,
-    "max_joint_speed_rad_s": 0.012,
-    "min_cx": {"stream": 1.8},
-    "max_force": {"stream": 0.0},
-    "repulsive_steps": 0,
-    "ik_failures": [],
-    "min_clearance_m": 0.21,
-    "collisions": [],
-    "joint_limit_violations": [],
-    "joint_speed_violations": [],
-    "verify_time_s": 0.002,
-}
-
-EXAMPLE_PLAN: dict[str, Any] = {
-    "format": PLAN_FORMAT,
-    "scene": "case1_ceiling",
-    "robot_urdf": "robots/denso_vs6556/denso_vs6556.urdf",
-    "base_pose": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 2.0], _I4[3]],
-    "tool_pose": _I4,
-    "joint_names": [f"joint_{i}" for i in range(1, 7)],
-    "field_names": ["stream"],
-    "obstacle_names": ["ceiling"],
-    "dt_s": 0.1,
-    "stream_length_m": 0.3,
-    "fields": True,
-    "path_waypoints": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
-    "path_polyline": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
-    "time": [0.0, 0.1],
-    "joints": [[-0.95, 0.31, 1.2, 0.0, -1.5, 0.62], [-0.949, 0.31, 1.2, 0.0, -1.5, 0.621]],
-    "spot": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
-    "stream_dir": [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
-    "nozzle": [[0.25, -0.35, 2.67], [0.25, -0.347, 2.67]],
-    "cx": [[1.8], [1.8]],
-    "force": [[[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]]],
-    "min_point": [[[0.25, -0.35, 2.97]], [[0.25, -0.347, 2.97]]],
-    "min_obstacle": [[0], [0]],
-    "moment": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
-    "branch": ["spring", "spring"],
-    "clearance_m": [0.21, 0.21],
-    "summary": EXAMPLE_SUMMARY,
-}
-
-EXAMPLE_SUMMARY_RESPONSE: dict[str, Any] = {
-    "format": PLAN_FORMAT,
-    "scene": "case1_ceiling",
-    "summary": EXAMPLE_SUMMARY,
-}
-
-EXAMPLE_BATCH_RESPONSE: dict[str, Any] = {
-    "total": 2,
-    "succeeded": 1,
-    "failed": 1,
-    "cancelled": 0,
-    "items": [
-        {"index": 0, "state": "ok", "status_code": 200, "result": EXAMPLE_SUMMARY_RESPONSE},
-        {
-            "index": 1,
-            "state": "error",
-            "status_code": 422,
-            "error": {
-                "detail": [
-                    {
-                        "loc": ["body", "parameters", "planner", "dt"],
-                        "msg": "must be > 0, got -0.1",
-                        "type": "invalid_scene",
-                    }
-                ]
-            },
-        },
-    ],
-}
-
-EXAMPLE_JOB: dict[str, Any] = {
-    "id": "3f2b6c1e9a4d4b0e8f7a6c5d4e3b2a19",
-    "status": "running",
-    "total": 32,
-    "done": 12,
-    "succeeded": 12,
-    "failed": 0,
-    "cancelled": 0,
-    "progress": 0.375,
-    "created_at": 1767225600.0,
-    "started_at": 1767225600.01,
-    "finished_at": None,
-    "elapsed_s": 0.42,
-}

@@ -1,0 +1,53 @@
+"""What the endpoints need, as FastAPI dependencies: the settings, the worker pool and
+the job store (all on ``app.state``, put there by :func:`app.api.main.create_api` and
+its lifespan), and a job by its id."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from app.api.errors import NotFoundError
+from app.api.jobs import BatchRun, JobStore
+from app.api.pool import PlanPool
+from app.api.settings import ApiSettings
+
+
+def get_settings(request: Request) -> ApiSettings:
+    settings: ApiSettings = request.app.state.settings
+    return settings
+
+
+def get_pool(request: Request) -> PlanPool:
+    pool: PlanPool = request.app.state.pool
+    return pool
+
+
+def get_jobs(request: Request) -> JobStore:
+    jobs: JobStore = request.app.state.jobs
+    return jobs
+
+
+SettingsDep = Annotated[ApiSettings, Depends(get_settings)]
+PoolDep = Annotated[PlanPool, Depends(get_pool)]
+JobsDep = Annotated[JobStore, Depends(get_jobs)]
+
+
+def get_job(job_id: str, jobs: JobsDep) -> BatchRun:
+    """The job of the path's ``job_id``.
+
+    Raises:
+        NotFoundError: no such job (never created, or dropped to make room).
+    """
+    job = jobs.get(job_id)
+    if job is None:
+        raise NotFoundError(
+            ["path", "job_id"],
+            f"no job {job_id!r} (finished jobs are kept until {jobs.max_jobs} newer ones "
+            "need the room)",
+        )
+    return job
+
+
+JobDep = Annotated[BatchRun, Depends(get_job)]

@@ -1,0 +1,212 @@
+"""Every answer that is not a plan: one error type per kind, one body shape, the
+handlers that turn exceptions into it.
+
+Each kind of error is a subclass of :class:`ApiError` carrying its status code and its
+machine-readable ``type``; a worker raises them while preparing a plan, an endpoint while
+answering, and :func:`install_handlers` answers each as
+``{"detail": [{"loc": [...], "msg": "...", "type": "..."}]}``. Nothing decides a status
+by reading a message: an engine error becomes an API error by its type
+(``NotFound`` -> 404, ``Escapes`` -> 400, any other ``InputError`` -> 422), and every
+other exception is a bug: logged with its traceback, answered as a short 500.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from app.api.examples import EXAMPLE_ERROR
+from ff3d.errors import log_bug
+
+log = logging.getLogger("ff3d.api")
+
+Loc = list[str | int]
+
+
+class ErrorItem(BaseModel):
+    """One problem: where (``loc``, e.g. ``["body", "scene", "planner", "dt_s"]``), what
+    (``msg``) and a machine-readable ``type``."""
+
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ErrorResponse(BaseModel):
+    """Every error the API returns (4xx and 5xx) has this shape."""
+
+    detail: list[ErrorItem]
+
+    model_config = ConfigDict(json_schema_extra={"example": EXAMPLE_ERROR})
+
+
+def error_body(loc: Sequence[str | int], msg: str, type: str) -> dict[str, Any]:
+    """The ``{"detail": [...]}`` body of one error."""
+    return {"detail": [{"loc": list(loc), "msg": msg, "type": type}]}
+
+
+class ApiError(Exception):
+    """An error answer: ``loc`` says where (``["body", "parameters", "planner",
+    "dt_s"]``), the message what. Subclasses fix the status code and the ``type``."""
+
+    status_code = 500
+    error_type = "internal_error"
+    #: what the status means, for the OpenAPI page
+    what = "a bug: the message names the exception; the traceback is in the server log"
+
+    def __init__(self, loc: Sequence[str | int], msg: str, error_type: str | None = None):
+        super().__init__(msg)
+        self.loc: Loc = list(loc)
+        self.msg = msg
+        if error_type is not None:
+            self.error_type = error_type
+
+    @property
+    def body(self) -> dict[str, Any]:
+        return error_body(self.loc, self.msg, self.error_type)
+
+    def json_bytes(self) -> bytes:
+        return json.dumps(self.body).encode()
+
+
+class InvalidInput(ApiError):
+    """A value the engine refuses (out of range, unknown name, a waypoint off its
+    surface...), or a request that cannot be applied to its scene."""
+
+    status_code = 422
+    error_type = "invalid_parameter"
+    what = "invalid input or an exceeded limit; `loc` names the field"
+
+
+class InvalidScene(InvalidInput):
+    """The scene (with the request's overrides applied) fails the engine's validation."""
+
+    error_type = "invalid_scene"
+
+
+class LimitExceeded(InvalidInput):
+    """The request asks for more than this server's limits (``FF3D_API_*``)."""
+
+    error_type = "limit_exceeded"
+
+
+class NotFoundError(ApiError):
+    """An unknown scene or job."""
+
+    status_code = 404
+    error_type = "not_found"
+    what = "unknown scene or job"
+
+
+class PathRefused(ApiError):
+    """A name that leaves its data folder (``../../etc/passwd``, an absolute path)."""
+
+    status_code = 400
+    error_type = "path_refused"
+    what = "a name that leaves the data folder"
+
+
+class BodyTooLarge(ApiError):
+    """A request body over ``FF3D_API_MAX_BODY_BYTES``."""
+
+    status_code = 413
+    error_type = "body_too_large"
+    what = "request body too large"
+
+
+class NotFinished(ApiError):
+    """A job's result asked for before the job finished."""
+
+    status_code = 409
+    error_type = "not_finished"
+    what = "the job has not finished"
+
+
+class TooManyJobs(ApiError):
+    """``FF3D_API_MAX_JOBS`` jobs are queued or running."""
+
+    status_code = 429
+    error_type = "too_many_jobs"
+    what = "too many jobs"
+
+
+class Cancelled(ApiError):
+    """The plan was cancelled before it ran (the server is shutting down)."""
+
+    status_code = 503
+    error_type = "cancelled"
+    what = "the plan was cancelled (the server is stopping)"
+
+
+def error_responses(*kinds: type[ApiError]) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for these kinds of error (kinds sharing a code share an
+    entry)."""
+    out: dict[int | str, dict[str, Any]] = {}
+    for k in kinds:
+        out[k.status_code] = {"model": ErrorResponse, "description": k.what}
+    return out
+
+
+def validation_detail(errors: Any, prefix: tuple[str | int, ...] = ()) -> list[dict[str, Any]]:
+    """pydantic errors as ``detail`` items: ``loc``, ``msg``, ``type`` (never the input,
+    which may be a large inline mesh)."""
+    out = []
+    for e in errors:
+        msg = str(e.get("msg", "invalid"))
+        ctx = e.get("ctx") or {}
+        if e.get("type") == "json_invalid" and ctx.get("error"):
+            msg = f"{msg}: {ctx['error']}"
+        out.append({"loc": [*prefix, *e.get("loc", ())], "msg": msg, "type": str(e.get("type"))})
+    return out
+
+
+def _json(status_code: int, body: Any, headers: Mapping[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(status_code=status_code, content=body, headers=dict(headers or {}))
+
+
+async def _invalid_request(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    detail = validation_detail(exc.errors())
+    ctype = request.headers.get("content-type", "")
+    if request.method in ("POST", "PUT") and "json" not in ctype:
+        for d in detail:
+            if d["loc"] == ["body"]:
+                d["msg"] += (
+                    f" (send the body as JSON, Content-Type: application/json; got {ctype or 'none'!r})"
+                )
+    return _json(422, {"detail": detail})
+
+
+async def _api_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, ApiError)
+    return _json(exc.status_code, exc.body)
+
+
+async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    return _json(exc.status_code, error_body([], str(exc.detail), "http_error"), exc.headers)
+
+
+async def _bug(request: Request, exc: Exception) -> JSONResponse:
+    log.error("internal error in %s %s", request.method, request.url.path)
+    log_bug(exc, log)
+    msg = f"internal server error ({type(exc).__name__}); details are in the server log"
+    return _json(500, error_body([], msg, ApiError.error_type))
+
+
+def install_handlers(app: FastAPI) -> None:
+    """Answer every error in the one shape: pydantic's validation (422, naming the
+    field), :class:`ApiError` (its own code), Starlette's HTTP errors (404 for an unknown
+    path, 405...) and, last, any other exception as a bug (500)."""
+    app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(ApiError, _api_error)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+    app.add_exception_handler(Exception, _bug)

@@ -1,0 +1,189 @@
+"""One plan, as a worker process runs it for one ``POST /plan`` body.
+
+:func:`plan_item` resolves the scene (a name in ``scenes/``, or an inline document whose
+mesh files may only come from ``scenes/``), applies the request's overrides onto the
+document (:mod:`app.api.overrides`), validates it with the engine's own checks, applies
+the server's limits, plans and returns the answer as JSON bytes with its status code.
+It never raises: the user's mistakes (:class:`ff3d.errors.InputError` from the engine,
+:class:`~app.api.errors.ApiError` from here) are 4xx results naming the field; anything
+else is a bug, logged with its traceback and answered as a short 500, and the worker
+carries on.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from app.api.errors import (
+    ApiError,
+    InvalidScene,
+    LimitExceeded,
+    Loc,
+    NotFoundError,
+    PathRefused,
+)
+from app.api.overrides import Overridden, apply_overrides
+from app.api.settings import PlanLimits
+from ff3d.errors import Escapes, InputError, NotFound, PlanError, report
+
+log = logging.getLogger("ff3d.api")
+
+
+class ItemResult(NamedTuple):
+    """One plan's answer: the HTTP status and the JSON body (the plan, or
+    ``{"detail": [...]}`` for an error)."""
+
+    status_code: int
+    body: bytes
+
+    @staticmethod
+    def of(error: ApiError) -> ItemResult:
+        return ItemResult(error.status_code, error.json_bytes())
+
+    @staticmethod
+    def bug(msg: str) -> ItemResult:
+        return ItemResult.of(ApiError([], msg))
+
+
+@functools.lru_cache(maxsize=32)
+def _scene_doc_cached(path: str, mtime_ns: int) -> Any:
+    import yaml
+
+    # never mutated: apply_overrides copies what it changes
+    return yaml.safe_load(Path(path).read_text())
+
+
+def read_named_scene(name: str) -> tuple[dict[str, Any], str, Path]:
+    """The document of a scene in ``scenes/``, its source label and folder.
+
+    Raises:
+        NotFoundError: an unknown name. PathRefused: a name that leaves ``scenes/``.
+        InvalidScene: a file that is not a scene document.
+    """
+    import yaml
+
+    from ff3d.data import data_root, scene_file
+
+    try:
+        path = scene_file(name)
+    except NotFound as e:
+        raise NotFoundError(["body", "scene"], str(e)) from None
+    except Escapes as e:
+        raise PathRefused(["body", "scene"], str(e)) from None
+    label = path.relative_to(data_root()).as_posix()
+    try:
+        doc = _scene_doc_cached(str(path), path.stat().st_mtime_ns)
+    except (OSError, yaml.YAMLError) as e:
+        raise InvalidScene(["body", "scene"], f"{label}: cannot read: {e}") from None
+    if not isinstance(doc, dict):
+        raise InvalidScene(["body", "scene"], f"{label}: not a scene document")
+    return doc, label, path.parent
+
+
+def _check_waypoint_count(doc: Mapping[str, Any], ov: Overridden, limits: PlanLimits) -> None:
+    path = doc.get("path")
+    wps = path.get("waypoints") if isinstance(path, Mapping) else None
+    if isinstance(wps, list) and len(wps) > limits.max_waypoints:
+        raise LimitExceeded(
+            ["body", "waypoints"] if ov.waypoints else ["body", "scene", "path", "waypoints"],
+            f"{len(wps)} waypoints; this server plans at most {limits.max_waypoints} "
+            "(FF3D_API_MAX_WAYPOINTS)",
+        )
+
+
+def _faces(scene: Any, i: int) -> int:
+    """Obstacle ``i``'s triangles, counted without building its BVH."""
+    import trimesh
+
+    from ff3d.scene import obstacle_mesh
+
+    o = scene.obstacles[i]
+    if o.mesh_data is None:
+        return len(obstacle_mesh(o, scene.base_dir, f"obstacles[{i}].mesh")[0].faces)
+    try:
+        m = trimesh.load(io.BytesIO(o.mesh_data), file_type=o.mesh_format, force="mesh")
+    except Exception:  # unreadable: the engine says why when it builds the geometry
+        return 0
+    return len(getattr(m, "faces", ()))
+
+
+def _check_mesh_faces(scene: Any, limits: PlanLimits) -> None:
+    """Count the obstacles' triangles before any BVH of an inline mesh is built."""
+    total = 0
+    for i, o in enumerate(scene.obstacles):
+        n = _faces(scene, i)
+        total += n
+        if total > limits.max_mesh_faces:
+            where: Loc = ["body", "scene", "obstacles", i]
+            if o.shape == "mesh":
+                where += ["mesh", "data" if o.mesh_data is not None else "file"]
+            raise LimitExceeded(
+                where,
+                f"obstacle {o.name!r} has {n} triangles, {total} so far in the scene; this "
+                f"server plans scenes of at most {limits.max_mesh_faces} "
+                "(FF3D_API_MAX_MESH_FACES)",
+            )
+
+
+def _check_steps(prep: Any, ov: Overridden, limits: PlanLimits) -> None:
+    cfg = prep.scene.planner
+    n = prep.path.n_steps(cfg.speed_mps, cfg.dt_s)
+    if n > limits.max_steps:
+        raise LimitExceeded(
+            ["body", "waypoints"] if ov.waypoints else ["body", "scene", "path"],
+            f"the path needs {n} steps ({prep.path.length_m:.3f} m at {cfg.speed_mps:g} m/s, "
+            f"dt {cfg.dt_s:g} s); this server plans at most {limits.max_steps} steps per "
+            "plan (FF3D_API_MAX_STEPS): raise the speed or dt, or shorten the path",
+        )
+
+
+def _invalid(e: InputError, ov: Overridden, named: str | None) -> InvalidScene:
+    """An engine input error as the request's 422, at the request's own field when the
+    request set it; a named scene's message starts with its file."""
+    if e.field:
+        loc = ov.loc(e.field)
+    else:
+        loc = ["body", "scene", "path"] if isinstance(e, PlanError) else ["body", "scene"]
+    named_here = named is not None and loc[1] == "scene"
+    return InvalidScene(loc, f"{named}: {e.message}" if named_here else e.message)
+
+
+def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
+    from app.api.schemas import plan_json
+    from ff3d.data import scenes_dir
+    from ff3d.planner import plan, prepare
+    from ff3d.scene import scene_from_dict
+
+    scene_arg = request["scene"]
+    if isinstance(scene_arg, str):
+        doc, source, base = read_named_scene(scene_arg)
+    else:
+        doc, source, base = scene_arg, "request", scenes_dir()
+    doc, ov = apply_overrides(doc, request.get("waypoints"), request.get("parameters"))
+    _check_waypoint_count(doc, ov, limits)
+    try:
+        scene = scene_from_dict(doc, source=source, base_dir=base)
+        _check_mesh_faces(scene, limits)
+        prep = prepare(scene)
+        _check_steps(prep, ov, limits)
+        traj = plan(scene, prepared=prep, verify=bool(request.get("verify", True)))
+    except InputError as e:
+        raise _invalid(e, ov, source if isinstance(scene_arg, str) else None) from None
+    return plan_json(traj, summary_only=bool(request.get("summary_only", False)))
+
+
+def plan_item(request: Mapping[str, Any], limits: PlanLimits) -> ItemResult:
+    """Plan one request (:meth:`PlanRequest.as_item`). Never raises: input problems are
+    4xx results naming the field; a bug is a 500 result whose message names the
+    exception (the traceback goes to the server log)."""
+    try:
+        return ItemResult(200, _plan_body(request, limits))
+    except ApiError as e:
+        return ItemResult.of(e)
+    except Exception as e:
+        return ItemResult.bug(f"while planning: {report(e, log)}")

@@ -1,0 +1,89 @@
+"""``/jobs``: a batch in the background (``POST``), its status and progress (``GET``),
+its results once finished (``GET .../result``) and cancel (``DELETE``)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body, Response
+
+from app.api.deps import JobDep, JobsDep, SettingsDep
+from app.api.errors import (
+    ApiError,
+    BodyTooLarge,
+    InvalidInput,
+    NotFinished,
+    NotFoundError,
+    TooManyJobs,
+    error_responses,
+)
+from app.api.examples import (
+    BATCH_EXAMPLES,
+    EXAMPLE_BATCH_RESPONSE,
+    EXAMPLE_JOB,
+    EXAMPLE_JOB_CANCELLED,
+    EXAMPLE_JOB_CREATED,
+    response_example,
+)
+from app.api.jobs import batch_items
+from app.api.schemas import BatchRequest, BatchResponse, JobStatus, batch_json
+
+router = APIRouter(prefix="/jobs", tags=["jobs"], responses=error_responses(ApiError))
+
+
+@router.post(
+    "",
+    status_code=202,
+    summary="Start a batch in the background; poll GET /jobs/{id}",
+    response_model=JobStatus,
+    responses={
+        **response_example(EXAMPLE_JOB_CREATED, 202, "The job was created"),
+        **error_responses(BodyTooLarge, InvalidInput, TooManyJobs),
+    },
+)
+async def post_job(
+    body: Annotated[BatchRequest, Body(openapi_examples=BATCH_EXAMPLES)],
+    jobs: JobsDep,
+    settings: SettingsDep,
+) -> dict[str, Any]:
+    return jobs.create(batch_items(body.items, settings.max_batch)).status()
+
+
+@router.get(
+    "/{job_id}",
+    summary="A job's status and progress (items done of total)",
+    response_model=JobStatus,
+    responses={**response_example(EXAMPLE_JOB), **error_responses(NotFoundError)},
+)
+async def get_job_status(job: JobDep) -> dict[str, Any]:
+    return job.status()
+
+
+@router.get(
+    "/{job_id}/result",
+    summary="A finished (or cancelled) job's results, as POST /plans gives them",
+    response_model=BatchResponse,
+    responses={
+        **response_example(EXAMPLE_BATCH_RESPONSE),
+        **error_responses(NotFoundError, NotFinished),
+    },
+)
+async def get_job_result(job: JobDep) -> Response:
+    if not job.is_finished:
+        raise NotFinished(
+            ["path", "job_id"],
+            f"job {job.id} is {job.state} ({job.done} of {job.total} done); poll "
+            f"GET /jobs/{job.id} until its status is done or cancelled",
+        )
+    return Response(batch_json(job.results), media_type="application/json")
+
+
+@router.delete(
+    "/{job_id}",
+    summary="Cancel a job: items not started are cancelled, running ones finish",
+    response_model=JobStatus,
+    responses={**response_example(EXAMPLE_JOB_CANCELLED), **error_responses(NotFoundError)},
+)
+async def delete_job(job: JobDep) -> dict[str, Any]:
+    job.cancel()
+    return job.status()
