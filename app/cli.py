@@ -32,6 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from app.defaults import DEFAULT_HOST
 from ff3d.data import list_scenes, scene_file
 from ff3d.errors import InputError, SceneError
 
@@ -43,7 +44,6 @@ EXIT_OK = 0
 EXIT_IK_FAILURE = 1
 EXIT_BAD_INPUT = 2
 
-DEFAULT_HOST = "127.0.0.1"
 DEFAULT_SCENE = "case1_ceiling"
 
 
