@@ -32,6 +32,16 @@ box) and the obstacle is a lower bound of the exact distance; pairs are computed
 increasing lower-bound order until the bound exceeds the best distance found (robot and
 stream separately, so both minima are exact), but every pair whose bounds overlap is
 computed, so that every collision is found.
+
+:func:`verify` is its steps, in order: the input checks (:func:`_checked_inputs`), the
+robot's bodies (:func:`_body_shapes`: links and tool capsule), the stream's capsules
+(:func:`_stream_capsules`), the world pose of every shape per step
+(:func:`_world_poses`), the obstacles (:func:`_obstacles`), the bounds (:func:`_bounds`:
+lower bounds of the distance, upper bounds of the depth), the branch and bound
+(:func:`_branch_and_bound`), the buried bodies (:func:`_buried_bodies`, winding
+numbers), the per-step minima (:func:`_per_step_minima`) and the collision intervals
+(:func:`_collision_intervals`). What the steps share is small dataclasses: the shapes
+and their poses (:class:`_Posed`), the obstacles, the bounds and the distances found.
 """
 
 from __future__ import annotations
@@ -284,6 +294,137 @@ def _intervals(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 
 # ---------------------------------------------------------------------------------------
+# the check, step by step: what the steps share
+
+
+@dataclass(eq=False)
+class _Inputs:
+    """The plan's arrays, checked: ``q`` (T, n) rad, ``nozzle`` and ``spot`` (T, 3) m,
+    ``times`` (T,) s, and ``stop`` m (the stream body stops this far short of the spot)."""
+
+    q: FloatArray
+    nozzle: FloatArray
+    spot: FloatArray
+    times: FloatArray
+    stop: float
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.q)
+
+
+@dataclass(eq=False)
+class _RobotShapes:
+    """The robot's bodies (the links with collision geometry, then the tool) and their
+    shapes; shape i is fixed to link ``link[i]`` at ``T_link_shape[i]``."""
+
+    body_names: list[str]
+    shapes: list[_Shape]
+    link: list[int]
+    T_link_shape: list[FloatArray]
+
+
+@dataclass(eq=False)
+class _Stream:
+    """The stream body per step: a capsule along ``length`` (T,) m of the segment from the
+    nozzle towards the spot (none where ``present`` is False), posed at ``poses``
+    (T, 4, 4); ``objects[k]`` is the FCL capsule of step k's length (None without one)
+    and ``shape`` the template its bounds are computed from (radius, body, group)."""
+
+    length: FloatArray
+    half_length: FloatArray
+    present: NDArray[np.bool_]
+    poses: FloatArray
+    objects: list[Any]
+    shape: _Shape
+
+
+@dataclass(eq=False)
+class _Posed:
+    """Every shape (robot shapes first, the stream's last) and its world pose per step:
+    what the bounds, the branch and bound and the buried-body test share.
+
+    ``poses`` (T, S, 4, 4); ``refs`` (T, S, 3) a point of each body in the world (for the
+    inside test); ``capsule_ends[j]`` (T, 2, 3) the end points of capsule shape j, measured
+    by the sphere ``end_spheres[j]``.
+    """
+
+    shapes: list[_Shape]
+    n_robot: int
+    stream: _Stream
+    poses: FloatArray
+    refs: FloatArray
+    capsule_ends: dict[int, FloatArray]
+    end_spheres: dict[int, Any]
+    _posed_at: list[int]
+
+    def fcl_object(self, k: int, j: int) -> Any:
+        """Shape j's FCL object, posed for step k (its transform set once per step)."""
+        obj = self.stream.objects[k] if j == len(self.shapes) - 1 else self.shapes[j].obj
+        if self._posed_at[j] != k:
+            obj.setTransform(_transform(self.poses[k, j]))
+            self._posed_at[j] = k
+        return obj
+
+
+@dataclass(eq=False)
+class _Obstacles:
+    """The scene's obstacles: FCL objects at their poses ``T`` (O, 4, 4) (the BVH, and the
+    convex hull where the mesh is convex), their world AABBs ``lo``/``hi`` and local ones
+    ``loc_lo``/``loc_hi`` (O, 3)."""
+
+    names: tuple[str, ...]
+    geometry: list[_ObstacleGeometry]
+    T: FloatArray
+    objects: list[Any]
+    convex_objects: list[Any]
+    lo: FloatArray
+    hi: FloatArray
+    loc_lo: FloatArray
+    loc_hi: FloatArray
+
+
+@dataclass(eq=False)
+class _Bounds:
+    """Per (step, shape, obstacle) (T, S, O): ``distance`` lower bounds of the distance
+    (inf: no body), ``depth`` upper bounds of the penetration depth."""
+
+    distance: FloatArray
+    depth: FloatArray
+
+
+@dataclass(eq=False)
+class _Distances:
+    """What the search found, per (step, shape, obstacle) (T, S, O): ``dist`` the exact
+    distance (<= 0 colliding, inf not computed), ``colliding``, the FCL ``queries`` made,
+    and the ``candidates`` (k, j, o) whose bounds overlap but whose distance is positive
+    (maybe buried)."""
+
+    dist: FloatArray
+    colliding: NDArray[np.bool_]
+    queries: int
+    candidates: list[tuple[int, int, int]]
+
+
+@dataclass(eq=False)
+class _Minima:
+    """Per step (T,): the clearance over everything, over the robot (links and tool) and
+    of the stream, and the nearest body and obstacle (-1 where nothing was measured)."""
+
+    clearance: FloatArray
+    robot: FloatArray
+    stream: FloatArray
+    nearest_body: NDArray[np.int64]
+    nearest_obstacle: NDArray[np.int64]
+
+
+#: FCL requests, never modified (python-fcl copies them into each query).
+_DISTANCE = fcl.DistanceRequest()
+_SIGNED_DISTANCE = fcl.DistanceRequest(enable_signed_distance=True)
+_COLLIDE = fcl.CollisionRequest()
+
+
+# ---------------------------------------------------------------------------------------
 # the check
 
 
@@ -308,10 +449,48 @@ def verify(
             bound; for tests and benchmarks).
 
     Returns:
-        The :class:`Verification`.
+        The :class:`~ff3d.trajectory.Verification`.
     """
     t0 = time.perf_counter()
-    scene, robot = prep.scene, prep.robot
+    robot = prep.robot
+    inp = _checked_inputs(traj, prep, stream_stop_m)
+    rs = _body_shapes(prep)
+    body_names = [*rs.body_names, "stream"]
+    stream = _stream_capsules(inp, body=len(body_names) - 1)
+    posed = _world_poses(prep, inp, rs, stream)
+    obs = _obstacles(prep)
+    bounds = _bounds(posed, obs)
+    found = _branch_and_bound(posed, obs, bounds, exhaustive=exhaustive)
+    _buried_bodies(posed, obs, bounds, found)
+    minima = _per_step_minima(posed, found.dist)
+    collisions = _collision_intervals(posed, obs, found, body_names, inp.times)
+    return Verification(
+        body_names=tuple(body_names),
+        obstacle_names=obs.names,
+        time=inp.times,
+        clearance=minima.clearance,
+        robot_clearance=minima.robot,
+        stream_clearance=minima.stream,
+        nearest_body=minima.nearest_body,
+        nearest_obstacle=minima.nearest_obstacle,
+        collisions=collisions,
+        joint_limit_violations=joint_limit_violations(
+            inp.q, robot.lower, robot.upper, robot.joint_names
+        ),
+        joint_speed_violations=joint_speed_violations(
+            inp.q, inp.times, robot.velocity_limits, robot.joint_names
+        ),
+        compute_time_s=time.perf_counter() - t0,
+        stream_stop_m=inp.stop,
+        exact_queries=found.queries,
+        n_pairs=len(posed.shapes) * len(obs.names),
+    )
+
+
+def _checked_inputs(traj: Trajectory, prep: PreparedPlan, stream_stop_m: float | None) -> _Inputs:
+    """The plan's arrays as float64, their shapes, finiteness and increasing time checked,
+    and the stream's stop (ValueError naming the field)."""
+    robot = prep.robot
     q = np.asarray(traj.joints, dtype=np.float64)
     T = len(q)
     if q.ndim != 2 or q.shape[1] != robot.n_joints:
@@ -333,97 +512,113 @@ def verify(
         raise ValueError(
             f"traj.time: must increase; step {k} at {times[k]} s after {times[k - 1]} s"
         )
-    stop = scene.stream.spot_margin_m if stream_stop_m is None else float(stream_stop_m)
+    stop = prep.scene.stream.spot_margin_m if stream_stop_m is None else float(stream_stop_m)
     if not (math.isfinite(stop) and stop >= 0):
         raise ValueError(f"stream_stop_m: expected a finite distance >= 0 m, got {stream_stop_m}")
+    return _Inputs(q, nozzle, spot, times, stop)
 
-    # -- bodies and their shapes ----------------------------------------------------------
-    body_names: list[str] = []
-    shapes: list[_Shape] = []
-    shape_link: list[int] = []
-    T_link_shape: list[FloatArray] = []
+
+def _body_shapes(prep: PreparedPlan) -> _RobotShapes:
+    """The links' collision shapes (one body per link, chain order) and the tool capsule
+    from the flange to the nozzle (when the tool offset is long enough to be one)."""
+    robot = prep.robot
+    out = _RobotShapes([], [], [], [])
     for cs in robot.collision:
         name = robot.link_names[cs.link]
-        if name not in body_names:
-            body_names.append(name)
-        shapes.append(_robot_shape(body_names.index(name), cs.kind, cs.size, cs.mesh_path))
-        shape_link.append(cs.link)
-        T_link_shape.append(np.asarray(cs.T_link_shape, dtype=np.float64))
-    t_tool = np.asarray(scene.robot.T_flange_nozzle, dtype=np.float64)[:3, 3]
+        if name not in out.body_names:
+            out.body_names.append(name)
+        body = out.body_names.index(name)
+        out.shapes.append(_robot_shape(body, cs.kind, cs.size, cs.mesh_path))
+        out.link.append(cs.link)
+        out.T_link_shape.append(np.asarray(cs.T_link_shape, dtype=np.float64))
+    t_tool = np.asarray(prep.scene.robot.T_flange_nozzle, dtype=np.float64)[:3, 3]
     tool_len = float(np.linalg.norm(t_tool))
     if tool_len > TOOL_MIN_LENGTH_M:
-        body_names.append("tool")
-        shapes.append(_capsule(len(body_names) - 1, ROBOT, TOOL_RADIUS_M, tool_len))
-        shape_link.append(robot.n_links - 1)  # the flange (tip link)
+        out.body_names.append("tool")
+        out.shapes.append(_capsule(len(out.body_names) - 1, ROBOT, TOOL_RADIUS_M, tool_len))
+        out.link.append(robot.n_links - 1)  # the flange (tip link)
         T_tool = np.eye(4)
         T_tool[:3, :3] = _frames_along(t_tool / tool_len)[0]
         T_tool[:3, 3] = 0.5 * t_tool
-        T_link_shape.append(T_tool)
-    n_robot_shapes = len(shapes)
-    body_names.append("stream")
-    stream_body = len(body_names) - 1
+        out.T_link_shape.append(T_tool)
+    return out
 
-    # stream: a capsule about the segment nozzle -> (spot - stop along the stream)
-    axis = spot - nozzle
+
+def _stream_capsules(inp: _Inputs, *, body: int) -> _Stream:
+    """The stream body per step: a capsule about the segment nozzle -> (spot - stop along
+    the stream), one FCL capsule per distinct length (a plan's stream has one length;
+    lengths rounded to 1 nm)."""
+    T, nozzle = inp.n_steps, inp.nozzle
+    axis = inp.spot - nozzle
     reach = np.linalg.norm(axis, axis=1) if T else np.zeros(0)
-    stream_len = reach - stop
-    has_stream = stream_len > STREAM_MIN_LENGTH_M
+    length = reach - inp.stop
+    present = length > STREAM_MIN_LENGTH_M
+    half = 0.5 * np.clip(length, 0.0, None)
     u = np.zeros((T, 3))
     nz = reach > 0
     u[nz] = axis[nz] / reach[nz, None]
-    Ts_stream = np.tile(np.eye(4), (T, 1, 1))
-    Ts_stream[has_stream, :3, :3] = _frames_along(u[has_stream])
-    Ts_stream[:, :3, 3] = nozzle + 0.5 * np.clip(stream_len, 0.0, None)[:, None] * u
-    # one capsule per distinct length (a plan's stream has one length; rounding to 1 nm)
-    stream_objs: dict[float, Any] = {}
-    stream_obj_of_step: list[Any] = [None] * T
-    for k in np.flatnonzero(has_stream):
-        key = round(float(stream_len[k]), 9)
-        if key not in stream_objs:
-            cap = _capsule(stream_body, STREAM, STREAM_RADIUS_M, key)
-            stream_objs[key] = fcl.CollisionObject(cap.geometry, fcl.Transform())
-        stream_obj_of_step[k] = stream_objs[key]
-    stream_shape = _capsule(stream_body, STREAM, STREAM_RADIUS_M, 1.0)  # bounds template
-    shapes.append(stream_shape)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    poses[present, :3, :3] = _frames_along(u[present])
+    poses[:, :3, 3] = nozzle + half[:, None] * u
+    by_length: dict[float, Any] = {}
+    objects: list[Any] = [None] * T
+    for k in np.flatnonzero(present):
+        key = round(float(length[k]), 9)
+        if key not in by_length:
+            cap = _capsule(body, STREAM, STREAM_RADIUS_M, key)
+            by_length[key] = fcl.CollisionObject(cap.geometry, fcl.Transform())
+        objects[k] = by_length[key]
+    template = _capsule(body, STREAM, STREAM_RADIUS_M, 1.0)  # for the bounds
+    return _Stream(length, half, present, poses, objects, template)
 
-    for s in shapes[:n_robot_shapes]:
+
+def _world_poses(prep: PreparedPlan, inp: _Inputs, rs: _RobotShapes, stream: _Stream) -> _Posed:
+    """Every shape's world pose per step (forward kinematics of the joints for the robot's,
+    the stream's own), a reference point of each, and the capsules' end points.
+
+    FCL's sphere-triangle distance is exact, its GJK for capsules overestimates
+    near-parallel contacts (up to ~1e-4 m); an end sphere fixes that wherever the nearest
+    point is an end (a stream or gun nearly parallel to a face).
+    """
+    T = inp.n_steps
+    shapes = [*rs.shapes, stream.shape]
+    n_robot, S = len(rs.shapes), len(shapes)
+    for s in rs.shapes:
         s.obj = fcl.CollisionObject(s.geometry, fcl.Transform())
-    S = len(shapes)
-
-    # world poses of every shape, (T, S, 4, 4)
-    Ts_world = np.empty((T, S, 4, 4))
-    if T:
-        Ts_link = robot.fk(q)
-        if n_robot_shapes:
-            Ts_world[:, :n_robot_shapes] = Ts_link[:, shape_link] @ np.asarray(T_link_shape)[None]
-        Ts_world[:, -1] = Ts_stream
-    # capsule end points (T, 2, 3) by shape: FCL's sphere-triangle distance is exact,
-    # its GJK for capsules overestimates near-parallel contacts (up to ~1e-4 m), which
-    # an end sphere fixes wherever the nearest point is an end (a stream or gun nearly
-    # parallel to a face)
+    poses = np.empty((T, S, 4, 4))
+    refs = np.empty((T, S, 3))
     capsule_ends: dict[int, FloatArray] = {}
     end_spheres: dict[int, Any] = {}
-    for j, s in enumerate(shapes):
-        if s.kind == "capsule" and T:
-            h = 0.5 * np.clip(stream_len, 0.0, None) if j == S - 1 else np.full(T, s.half[2])
-            a = Ts_world[:, j, :3, 2] * h[:, None]
-            capsule_ends[j] = np.stack([Ts_world[:, j, :3, 3] - a, Ts_world[:, j, :3, 3] + a], 1)
-            end_spheres[j] = fcl.CollisionObject(fcl.Sphere(s.radius), fcl.Transform())
+    if T:
+        Ts_link = prep.robot.fk(inp.q)
+        if n_robot:
+            poses[:, :n_robot] = Ts_link[:, rs.link] @ np.asarray(rs.T_link_shape)[None]
+        poses[:, -1] = stream.poses
+        for j, s in enumerate(shapes):
+            R, t = poses[:, j, :3, :3], poses[:, j, :3, 3]
+            refs[:, j] = np.einsum("tij,j->ti", R, s.ref) + t
+            if s.kind == "capsule":
+                h = stream.half_length if j == S - 1 else np.full(T, s.half[2])
+                a = poses[:, j, :3, 2] * h[:, None]
+                capsule_ends[j] = np.stack([t - a, t + a], 1)
+                end_spheres[j] = fcl.CollisionObject(fcl.Sphere(s.radius), fcl.Transform())
+    return _Posed(shapes, n_robot, stream, poses, refs, capsule_ends, end_spheres, [-1] * S)
 
-    # -- obstacles ------------------------------------------------------------------------
-    obstacle_names = tuple(o.name for o in scene.obstacles)
-    O = len(obstacle_names)
+
+def _obstacles(prep: PreparedPlan) -> _Obstacles:
+    """The obstacles' FCL objects at their poses and their world and local AABBs."""
+    scene = prep.scene
+    names = tuple(o.name for o in scene.obstacles)
+    O = len(names)
     geos = [_obstacle_geometry(m) for m in prep.geometry.meshes]
-    Ts_obs = np.array([o.T_world_obstacle for o in scene.obstacles], dtype=np.float64).reshape(
-        O, 4, 4
-    )
-    obs_objs = [fcl.CollisionObject(g.bvh, _transform(Ts_obs[i])) for i, g in enumerate(geos)]
-    convex_objs = [
-        None if g.convex is None else fcl.CollisionObject(g.convex, _transform(Ts_obs[i]))
+    Ts = np.array([o.T_world_obstacle for o in scene.obstacles], dtype=np.float64).reshape(O, 4, 4)
+    objs = [fcl.CollisionObject(g.bvh, _transform(Ts[i])) for i, g in enumerate(geos)]
+    convex = [
+        None if g.convex is None else fcl.CollisionObject(g.convex, _transform(Ts[i]))
         for i, g in enumerate(geos)
     ]
-    obs_lo = np.empty((O, 3))
-    obs_hi = np.empty((O, 3))
+    lo = np.empty((O, 3))
+    hi = np.empty((O, 3))
     for i, g in enumerate(geos):
         corners = np.array(
             [
@@ -433,26 +628,33 @@ def verify(
                 for z in (g.lo[2], g.hi[2])
             ]
         )
-        w = corners @ Ts_obs[i, :3, :3].T + Ts_obs[i, :3, 3]
-        obs_lo[i], obs_hi[i] = w.min(axis=0), w.max(axis=0)
+        w = corners @ Ts[i, :3, :3].T + Ts[i, :3, 3]
+        lo[i], hi[i] = w.min(axis=0), w.max(axis=0)
     loc_lo = np.array([g.lo for g in geos]).reshape(O, 3)
     loc_hi = np.array([g.hi for g in geos]).reshape(O, 3)
+    return _Obstacles(names, geos, Ts, objs, convex, lo, hi, loc_lo, loc_hi)
 
-    # -- bounds (T, S, O): lower bounds of the distance, upper bounds of the depth ----------
+
+def _bounds(posed: _Posed, obs: _Obstacles) -> _Bounds:
+    """Lower bounds of the distance and upper bounds of the penetration depth of every
+    (step, shape, obstacle), from the posed shape's world AABB and bounding sphere against
+    the obstacle's world AABB and its own (tighter when it is rotated) box.
+
+    Translating a convex body by min(b2 - a1, b1 - a2) along a direction, where its
+    projection is within [a1, b1] and the convex obstacle's within [a2, b2], separates
+    them: over the world and the obstacle's axes, a bound on the penetration depth that
+    catches EPA's occasional nonsense at degenerate (touching) contacts.
+    """
+    T, S, O = len(posed.poses), len(posed.shapes), len(obs.names)
     lb = np.zeros((T, S, O))
-    # Translating a convex body by min(b2 - a1, b1 - a2) along a direction, where its
-    # projection is within [a1, b1] and the convex obstacle's within [a2, b2], separates
-    # them: over the world and the obstacle's axes, a bound on the penetration depth
-    # that catches EPA's occasional nonsense at degenerate (touching) contacts.
     depth_ub = np.zeros((T, S, O))
-    refs_world = np.empty((T, S, 3))  # a point of each body, for the inside test
     if T and O:
-        for j, s in enumerate(shapes):
-            hl = 0.5 * np.clip(stream_len, 0.0, None) if j == S - 1 else None
-            lo, hi, c, rb = _world_bounds(s, Ts_world[:, j], hl)
-            gap = np.maximum(obs_lo[None] - hi[:, None], lo[:, None] - obs_hi[None])
+        Ts_obs, loc_lo, loc_hi = obs.T, obs.loc_lo, obs.loc_hi
+        for j, s in enumerate(posed.shapes):
+            hl = posed.stream.half_length if j == S - 1 else None
+            lo, hi, c, rb = _world_bounds(s, posed.poses[:, j], hl)
+            gap = np.maximum(obs.lo[None] - hi[:, None], lo[:, None] - obs.hi[None])
             lb_box = np.linalg.norm(np.clip(gap, 0.0, None), axis=-1)
-            # bounding sphere against the obstacle's own (tighter when it is rotated) box
             c_loc = np.einsum(
                 "oji,toj->toi", Ts_obs[:, :3, :3], c[:, None] - Ts_obs[None, :, :3, 3]
             )
@@ -460,148 +662,159 @@ def verify(
             lb_sph = np.clip(np.linalg.norm(out, axis=-1) - rb[:, None], 0.0, None)
             lb[:, j] = np.maximum(lb_box, lb_sph)
             r3 = rb[:, None, None]
-            ub_world = np.minimum(obs_hi[None] - lo[:, None], hi[:, None] - obs_lo[None])
+            ub_world = np.minimum(obs.hi[None] - lo[:, None], hi[:, None] - obs.lo[None])
             ub_loc = np.minimum(loc_hi[None] - (c_loc - r3), (c_loc + r3) - loc_lo[None])
             depth_ub[:, j] = np.minimum(ub_world.min(axis=-1), ub_loc.min(axis=-1))
-            refs_world[:, j] = (
-                np.einsum("tij,j->ti", Ts_world[:, j, :3, :3], s.ref) + Ts_world[:, j, :3, 3]
-            )
-        lb[~has_stream, S - 1] = np.inf
+        lb[~posed.stream.present, S - 1] = np.inf
         depth_ub = np.clip(depth_ub, 0.0, None)
+    return _Bounds(lb, depth_ub)
 
-    # -- branch and bound -------------------------------------------------------------------
+
+def _branch_and_bound(
+    posed: _Posed, obs: _Obstacles, bounds: _Bounds, *, exhaustive: bool
+) -> _Distances:
+    """Per step, the exact distances of the (shape, obstacle) pairs in increasing
+    lower-bound order until the bound exceeds the best distance found, for the robot and
+    the stream separately (so both minima are exact); every pair whose bounds overlap is
+    computed, so that every collision is found. ``exhaustive``: every pair."""
+    T, S, O = len(posed.poses), len(posed.shapes), len(obs.names)
     P = S * O
-    dist = np.full((T, S, O), np.inf)
-    colliding = np.zeros((T, S, O), dtype=bool)
-    pair_group = [shapes[p // O].group for p in range(P)] if O else []
-    req = fcl.DistanceRequest()
-    sreq = fcl.DistanceRequest(enable_signed_distance=True)
-    creq = fcl.CollisionRequest()
+    found = _Distances(np.full((T, S, O), np.inf), np.zeros((T, S, O), dtype=bool), 0, [])
+    if not (T and O):
+        return found
+    dist, colliding, candidates = found.dist, found.colliding, found.candidates
+    pair_group = [posed.shapes[p // O].group for p in range(P)]
+    fcl_object, obs_objs = posed.fcl_object, obs.objects
+    capsule_ends, end_spheres = posed.capsule_ends, posed.end_spheres
+    has_robot, has_stream = posed.n_robot > 0, posed.stream.present
+    flat_lb = bounds.distance.reshape(T, P)
+    order = np.argsort(flat_lb, axis=1, kind="stable").tolist()
+    lb_list = flat_lb.tolist()
     n_queries = 0
-    inside_candidates: list[tuple[int, int, int]] = []
-    objs: list[Any] = [s.obj for s in shapes]  # the stream's slot: per step, see pose()
-    posed = [-1] * S
-
-    def pose(k: int, j: int) -> Any:
-        """Shape j's FCL object, posed for step k (set once per step)."""
-        obj = stream_obj_of_step[k] if j == S - 1 else objs[j]
-        if posed[j] != k:
-            obj.setTransform(_transform(Ts_world[k, j]))
-            posed[j] = k
-        return obj
-
-    def penetration(k: int, j: int, o: int, at_least: float) -> float:
-        """Minus the penetration depth of shape j in obstacle o at step k: FCL's signed
-        distance (EPA) against the convex obstacle, both ways round, the deeper, kept
-        within [at_least, the depth bound]; ``-at_least`` where the obstacle or the shape
-        is not convex."""
-        cobj = convex_objs[o]
-        if cobj is None or shapes[j].kind == "mesh":
-            return -at_least
-        obj = pose(k, j)
-        sd = min(
-            fcl.distance(cobj, obj, sreq, fcl.DistanceResult()),
-            fcl.distance(obj, cobj, sreq, fcl.DistanceResult()),
-        )
-        depth = -float(sd) if math.isfinite(sd) else 0.0
-        return -max(at_least, min(depth, float(depth_ub[k, j, o])))
-
-    if T and O:
-        flat_lb = lb.reshape(T, P)
-        order = np.argsort(flat_lb, axis=1, kind="stable").tolist()
-        lb_list = flat_lb.tolist()
-        for k in range(T):
-            # a group with nothing to measure must not hold the search open
-            best = [
-                math.inf if n_robot_shapes else -math.inf,
-                math.inf if has_stream[k] else -math.inf,
-            ]
-            lbk = lb_list[k]
-            for p in order[k]:
-                lo_b = lbk[p]
-                g = pair_group[p]
-                if lo_b > 0.0 and not exhaustive:
-                    if lo_b >= best[ROBOT] and lo_b >= best[STREAM]:
-                        break
-                    if lo_b >= best[g]:
-                        continue
-                if lo_b == math.inf:
-                    continue  # no stream body at this step
-                j, o = divmod(p, O)
-                obj = pose(k, j)
-                d = float(fcl.distance(obs_objs[o], obj, req, fcl.DistanceResult()))
-                n_queries += 1
-                if d > 0.0 and j in capsule_ends:
-                    sph = end_spheres[j]
-                    for e in capsule_ends[j][k]:
-                        sph.setTransform(fcl.Transform(e))
-                        d = min(d, float(fcl.distance(obs_objs[o], sph, req, fcl.DistanceResult())))
-                hit = d <= 0.0 or (
-                    d < CONTACT_TOL_M
-                    and fcl.collide(obs_objs[o], obj, creq, fcl.CollisionResult()) > 0
-                )
-                if hit:
-                    d = penetration(k, j, o, 0.0)
-                    colliding[k, j, o] = True
-                elif lo_b <= 0.0:
-                    inside_candidates.append((k, j, o))
-                dist[k, j, o] = d
-                if d < best[g]:
-                    best[g] = d
-
-        # bodies buried in an obstacle, not touching its surface: the BVH (a surface)
-        # reports a positive distance; their bounds overlap, so they were all computed
-        by_obs: dict[int, list[tuple[int, int]]] = {}
-        for k, j, o in inside_candidates:
-            by_obs.setdefault(o, []).append((k, j))
-        for o, kj in by_obs.items():
-            ks, js = np.array(kj).T
-            pts = refs_world[ks, js]
-            loc = (pts - Ts_obs[o, :3, 3]) @ Ts_obs[o, :3, :3]
-            inbox = np.all((loc >= loc_lo[o]) & (loc <= loc_hi[o]), axis=1)
-            wn = np.zeros(len(loc))
-            if inbox.any():
-                wn[inbox] = _winding_numbers(loc[inbox], geos[o].triangles)
-            for i in np.flatnonzero(np.abs(wn) > WINDING_INSIDE):
-                k, j = int(ks[i]), int(js[i])
+    for k in range(T):
+        # a group with nothing to measure must not hold the search open
+        best = [math.inf if has_robot else -math.inf, math.inf if has_stream[k] else -math.inf]
+        lbk = lb_list[k]
+        for p in order[k]:
+            lo_b = lbk[p]
+            g = pair_group[p]
+            if lo_b > 0.0 and not exhaustive:
+                if lo_b >= best[ROBOT] and lo_b >= best[STREAM]:
+                    break
+                if lo_b >= best[g]:
+                    continue
+            if lo_b == math.inf:
+                continue  # no stream body at this step
+            j, o = divmod(p, O)
+            obj = fcl_object(k, j)
+            d = float(fcl.distance(obs_objs[o], obj, _DISTANCE, fcl.DistanceResult()))
+            n_queries += 1
+            if d > 0.0 and j in capsule_ends:
+                sph = end_spheres[j]
+                for e in capsule_ends[j][k]:
+                    sph.setTransform(fcl.Transform(e))
+                    d = min(
+                        d, float(fcl.distance(obs_objs[o], sph, _DISTANCE, fcl.DistanceResult()))
+                    )
+            hit = d <= 0.0 or (
+                d < CONTACT_TOL_M
+                and fcl.collide(obs_objs[o], obj, _COLLIDE, fcl.CollisionResult()) > 0
+            )
+            if hit:
+                d = _penetration(posed, obs, bounds, (k, j, o), 0.0)
                 colliding[k, j, o] = True
-                dist[k, j, o] = penetration(k, j, o, float(dist[k, j, o]))
+            elif lo_b <= 0.0:
+                candidates.append((k, j, o))
+            dist[k, j, o] = d
+            if d < best[g]:
+                best[g] = d
+    found.queries = n_queries
+    return found
 
-    # -- per-step minima ------------------------------------------------------------------
+
+def _penetration(
+    posed: _Posed, obs: _Obstacles, bounds: _Bounds, kjo: tuple[int, int, int], at_least: float
+) -> float:
+    """Minus the penetration depth of shape j in obstacle o at step k: FCL's signed
+    distance (EPA) against the convex obstacle, both ways round, the deeper, kept within
+    [at_least, the depth bound]; ``-at_least`` where the obstacle or the shape is not
+    convex."""
+    k, j, o = kjo
+    cobj = obs.convex_objects[o]
+    if cobj is None or posed.shapes[j].kind == "mesh":
+        return -at_least
+    obj = posed.fcl_object(k, j)
+    sd = min(
+        fcl.distance(cobj, obj, _SIGNED_DISTANCE, fcl.DistanceResult()),
+        fcl.distance(obj, cobj, _SIGNED_DISTANCE, fcl.DistanceResult()),
+    )
+    depth = -float(sd) if math.isfinite(sd) else 0.0
+    return -max(at_least, min(depth, float(bounds.depth[k, j, o])))
+
+
+def _buried_bodies(posed: _Posed, obs: _Obstacles, bounds: _Bounds, found: _Distances) -> None:
+    """Bodies buried in an obstacle, not touching its surface: the BVH (a surface) reports
+    a positive distance; their bounds overlap, so they are all among the candidates. A
+    body whose reference point has a winding number about the mesh above
+    :data:`WINDING_INSIDE` collides (``found`` updated in place)."""
+    by_obs: dict[int, list[tuple[int, int]]] = {}
+    for k, j, o in found.candidates:
+        by_obs.setdefault(o, []).append((k, j))
+    for o, kj in by_obs.items():
+        ks, js = np.array(kj).T
+        pts = posed.refs[ks, js]
+        loc = (pts - obs.T[o, :3, 3]) @ obs.T[o, :3, :3]
+        inbox = np.all((loc >= obs.loc_lo[o]) & (loc <= obs.loc_hi[o]), axis=1)
+        wn = np.zeros(len(loc))
+        if inbox.any():
+            wn[inbox] = _winding_numbers(loc[inbox], obs.geometry[o].triangles)
+        for i in np.flatnonzero(np.abs(wn) > WINDING_INSIDE):
+            k, j = int(ks[i]), int(js[i])
+            found.colliding[k, j, o] = True
+            at_least = float(found.dist[k, j, o])
+            found.dist[k, j, o] = _penetration(posed, obs, bounds, (k, j, o), at_least)
+
+
+def _per_step_minima(posed: _Posed, dist: FloatArray) -> _Minima:
+    """The smallest distances per step, overall, of the robot and of the stream, and
+    which body and obstacle are nearest."""
+    T, S, O = dist.shape
+    P, n_robot = S * O, posed.n_robot
+    if not (T and P):
+        inf, none = np.full(T, np.inf), np.full(T, -1, dtype=np.int64)
+        return _Minima(inf, inf.copy(), inf.copy(), none, none.copy())
     flat = dist.reshape(T, P)
-    if T and P:
-        best_p = flat.argmin(axis=1)
-        clearance = flat[np.arange(T), best_p]
-        found = np.isfinite(clearance)
-        nearest_body = np.where(found, [shapes[p // O].body for p in best_p], -1).astype(np.int64)
-        nearest_obs = np.where(found, best_p % O, -1).astype(np.int64)
-        robot_cl = (
-            dist[:, :n_robot_shapes].reshape(T, -1).min(axis=1)
-            if n_robot_shapes
-            else np.full(T, np.inf)
-        )
-        stream_cl = dist[:, -1].min(axis=1)
-    else:
-        clearance = np.full(T, np.inf)
-        robot_cl = np.full(T, np.inf)
-        stream_cl = np.full(T, np.inf)
-        nearest_body = np.full(T, -1, dtype=np.int64)
-        nearest_obs = np.full(T, -1, dtype=np.int64)
+    best_p = flat.argmin(axis=1)
+    clearance = flat[np.arange(T), best_p]
+    found = np.isfinite(clearance)
+    bodies = [posed.shapes[p // O].body for p in best_p]
+    return _Minima(
+        clearance=clearance,
+        robot=dist[:, :n_robot].reshape(T, -1).min(axis=1) if n_robot else np.full(T, np.inf),
+        stream=dist[:, -1].min(axis=1),
+        nearest_body=np.where(found, bodies, -1).astype(np.int64),
+        nearest_obstacle=np.where(found, best_p % O, -1).astype(np.int64),
+    )
 
-    # -- collision intervals per (body, obstacle) -------------------------------------------
+
+def _collision_intervals(
+    posed: _Posed, obs: _Obstacles, found: _Distances, body_names: list[str], times: FloatArray
+) -> list[dict[str, Any]]:
+    """Intervals of consecutive colliding steps per (body, obstacle), with their times and
+    smallest distance, sorted by first step, body and obstacle."""
     collisions: list[dict[str, Any]] = []
     for b, bname in enumerate(body_names):
-        js = [j for j, s in enumerate(shapes) if s.body == b]
+        js = [j for j, s in enumerate(posed.shapes) if s.body == b]
         if not js:
             continue
-        for o in range(O):
-            mask: NDArray[np.bool_] = np.asarray(colliding[:, js, o].any(axis=1))
-            dmin = dist[:, js, o].min(axis=1)
+        for o, oname in enumerate(obs.names):
+            mask: NDArray[np.bool_] = np.asarray(found.colliding[:, js, o].any(axis=1))
+            dmin = found.dist[:, js, o].min(axis=1)
             for a, z in _intervals(mask):
                 collisions.append(
                     {
                         "body": bname,
-                        "obstacle": obstacle_names[o],
+                        "obstacle": oname,
                         "first_step": a,
                         "last_step": z,
                         "first_time_s": float(times[a]),
@@ -610,28 +823,7 @@ def verify(
                     }
                 )
     collisions.sort(key=lambda c: (c["first_step"], body_names.index(c["body"]), c["obstacle"]))
-
-    return Verification(
-        body_names=tuple(body_names),
-        obstacle_names=obstacle_names,
-        time=times,
-        clearance=clearance,
-        robot_clearance=robot_cl,
-        stream_clearance=stream_cl,
-        nearest_body=nearest_body,
-        nearest_obstacle=nearest_obs,
-        collisions=collisions,
-        joint_limit_violations=joint_limit_violations(
-            q, robot.lower, robot.upper, robot.joint_names
-        ),
-        joint_speed_violations=joint_speed_violations(
-            q, times, robot.velocity_limits, robot.joint_names
-        ),
-        compute_time_s=time.perf_counter() - t0,
-        stream_stop_m=stop,
-        exact_queries=n_queries,
-        n_pairs=P,
-    )
+    return collisions
 
 
 def joint_limit_violations(
