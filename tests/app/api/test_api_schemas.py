@@ -87,3 +87,17 @@ def test_the_model_refuses_a_wrong_shape(cli_plan: dict[str, Any]) -> None:
     bad = dict(cli_plan, branch=["sideways"] * len(cli_plan["branch"]))
     with pytest.raises(ValidationError, match="branch"):
         PlanResponse.model_validate(bad)
+
+
+def test_the_request_examples_in_api_md_are_valid_bodies() -> None:
+    """The JSON request bodies shown in docs/api.md validate (their parameter names are
+    the current ones) and their scene is one the engine reads."""
+    from app.api.schemas import BatchRequest, PlanRequest
+
+    text = (DOC.parent / "api.md").read_text()
+    blocks = [json.loads(b) for b in re.findall(r"```json\n(.*?)```", text, flags=re.S)]
+    plans = [b for b in blocks if "scene" in b]
+    batches = [b for b in blocks if "items" in b and all("scene" in it for it in b["items"])]
+    assert plans and batches
+    for body in plans + [it for b in batches for it in BatchRequest.model_validate(b).items]:
+        PlanRequest.model_validate(body)
