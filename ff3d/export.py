@@ -1,9 +1,17 @@
 """What a plan is written as: the plan JSON (``docs/plan-format.md``), a joints CSV, the
 paper's figures as one PNG, a terminal summary table, and the scene as one GLB.
 
-:func:`plan_to_dict` is the one place a :class:`~ff3d.planner.Trajectory` becomes JSON:
-``ff3d plan --out`` writes it and the REST API returns it unchanged. Everything in it is
-JSON-safe: nested lists of floats, ints, strings, bools and ``None`` (never NaN or inf).
+:func:`plan_to_dict` is the one place a :class:`~ff3d.trajectory.Trajectory` becomes
+JSON: ``ff3d plan --out`` writes it and the REST API returns it unchanged. Everything in
+it is JSON-safe: nested lists of floats, ints, strings, bools and ``None`` (never NaN or
+inf).
+
+Every export is first bytes (:func:`plan_json_bytes`, :func:`joints_csv_bytes`,
+:func:`plan_figure_png`, :func:`scene_glb`), which the browser app and the REST API send
+as they are; the ``write_*`` functions put those bytes in a file atomically
+(:func:`write_atomic`: a temporary file in the same folder, flushed to disk, then renamed
+onto the name), so an interrupted export never leaves a half-written file and an
+existing one stays as it was.
 
 matplotlib is imported inside :func:`plan_figure` only, so ``import ff3d`` stays fast,
 and the figure is drawn on a :class:`matplotlib.figure.Figure` with the Agg canvas, not
@@ -12,11 +20,14 @@ through pyplot, so it is safe to call from a server thread.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import secrets
+import stat
 import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -32,6 +43,8 @@ from ff3d.stream import BRANCH_NAMES
 from ff3d.transforms import FloatArray
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from ff3d.trajectory import Trajectory
 
 PLAN_FORMAT = "ff3d-plan/1"
@@ -167,11 +180,16 @@ def plan_to_dict(traj: Trajectory) -> dict[str, Any]:
     }
 
 
+def plan_json_bytes(traj: Trajectory) -> bytes:
+    """:func:`plan_to_dict` as the plan file's bytes: strict JSON (no NaN), compact, one
+    line ending in a newline, UTF-8."""
+    text = json.dumps(plan_to_dict(traj), allow_nan=False, separators=(",", ":"))
+    return (text + "\n").encode("utf-8")
+
+
 def write_plan_json(traj: Trajectory, path: str | os.PathLike[str]) -> None:
-    """Write :func:`plan_to_dict` to ``path`` (strict JSON: no NaN)."""
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(plan_to_dict(traj), fh, allow_nan=False, separators=(",", ":"))
-        fh.write("\n")
+    """Write :func:`plan_json_bytes` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, plan_json_bytes(traj))
 
 
 # ---------------------------------------------------------------------------------------
@@ -192,8 +210,9 @@ def _cell(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else ""
 
 
-def write_joints_csv(traj: Trajectory, path: str | os.PathLike[str]) -> None:
-    """One row per step (SI: s, rad, m); a link without an obstacle leaves its ``cx`` empty."""
+def joints_csv_bytes(traj: Trajectory) -> bytes:
+    """The joints CSV: :func:`joints_csv_header`, then one row per step (SI: s, rad, m;
+    lines end in CRLF, UTF-8); a link without an obstacle leaves its ``cx`` empty."""
     T, F = traj.n_steps, len(traj.field_names)
     cx = np.asarray(traj.cx, dtype=np.float64).reshape(T, F).copy()
     cx[np.asarray(traj.min_obstacle).reshape(T, F) < 0] = np.nan
@@ -207,11 +226,17 @@ def write_joints_csv(traj: Trajectory, path: str | os.PathLike[str]) -> None:
             cx,
         ]
     )
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(joints_csv_header(traj.field_names))
-        for row in table:
-            w.writerow([_cell(x) for x in row])
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(joints_csv_header(traj.field_names))
+    for row in table:
+        w.writerow([_cell(x) for x in row])
+    return buf.getvalue().encode("utf-8")
+
+
+def write_joints_csv(traj: Trajectory, path: str | os.PathLike[str]) -> None:
+    """Write :func:`joints_csv_bytes` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, joints_csv_bytes(traj))
 
 
 # ---------------------------------------------------------------------------------------
@@ -392,10 +417,8 @@ def _title(traj: Trajectory, compare: Trajectory | None) -> str:
     return title
 
 
-def plan_figure(
-    traj: Trajectory, path_or_buffer: PathOrBuffer, *, compare: Trajectory | None = None
-) -> None:
-    """Write the paper's plots of a plan as one PNG.
+def plan_figure_png(traj: Trajectory, *, compare: Trajectory | None = None) -> bytes:
+    """The paper's plots of a plan as one PNG (its bytes).
 
     Panels against time (s): joint angles in degrees (Figs 5, 7, 10), end-effector
     (nozzle) speed (Figs 8, 11), the spot speed along the path, the force magnitude per
@@ -405,10 +428,34 @@ def plan_figure(
 
     Args:
         traj: the plan.
-        path_or_buffer: a file name or a binary file object.
         compare: a second plan (the fields-off one) drawn dashed on the same axes; its
             force panel shows the forces the fields would have exerted on it.
     """
+    buf = io.BytesIO()
+    _draw_plan_figure(traj, compare).savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def write_plan_figure(
+    traj: Trajectory, path: str | os.PathLike[str], *, compare: Trajectory | None = None
+) -> None:
+    """Write :func:`plan_figure_png` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, plan_figure_png(traj, compare=compare))
+
+
+def plan_figure(
+    traj: Trajectory, path_or_buffer: PathOrBuffer, *, compare: Trajectory | None = None
+) -> None:
+    """:func:`plan_figure_png` into a binary file object, or to a file name atomically
+    (:func:`write_plan_figure`)."""
+    if isinstance(path_or_buffer, (str, os.PathLike)):
+        write_plan_figure(traj, path_or_buffer, compare=compare)
+    else:
+        path_or_buffer.write(plan_figure_png(traj, compare=compare))
+
+
+def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
+    """The :func:`plan_figure_png` figure, on the Agg canvas (never pyplot)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -518,19 +565,7 @@ def plan_figure(
     axes[-1].set_xlabel("time (s)")
     title = "\n".join(textwrap.fill(line, 140) for line in _title(traj, compare).split("\n"))
     fig.suptitle(title, fontsize="medium")
-    target = (
-        os.fspath(path_or_buffer)
-        if isinstance(path_or_buffer, (str, os.PathLike))
-        else path_or_buffer
-    )
-    fig.savefig(target, format="png")
-
-
-def plan_figure_png(traj: Trajectory, *, compare: Trajectory | None = None) -> bytes:
-    """:func:`plan_figure` as PNG bytes (for the REST API)."""
-    buf = io.BytesIO()
-    plan_figure(traj, buf, compare=compare)
-    return buf.getvalue()
+    return fig
 
 
 # ---------------------------------------------------------------------------------------
@@ -564,25 +599,75 @@ def scene_glb(scene: Scene, geometry: SceneGeometry | None = None) -> bytes:
 
 
 def write_scene_glb(scene: Scene, path: str | os.PathLike[str]) -> None:
-    """Write :func:`scene_glb` to ``path``."""
-    data = scene_glb(scene)
-    with open(path, "wb") as fh:
-        fh.write(data)
+    """Write :func:`scene_glb` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, scene_glb(scene))
+
+
+# ---------------------------------------------------------------------------------------
+# files
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
+    """Put ``data`` in the file ``path`` so that it holds either all of it or what it held
+    before, whatever happens meanwhile.
+
+    The bytes go to a new temporary file in the same folder (created with the permissions
+    a plain ``open`` would give, or the existing file's), are flushed and fsynced, and the
+    temporary file is then renamed onto the name (``os.replace``, atomic within a file
+    system); the folder is fsynced so that the rename survives a crash too. On any error
+    the temporary file is removed. A symbolic link is written through (its target is
+    replaced), as ``open`` would.
+
+    Raises:
+        OSError: the file cannot be written; its ``filename`` is ``path`` (not the
+            temporary file's).
+    """
+    target = os.path.realpath(os.fspath(path))
+    folder, name = os.path.split(target)
+    tmp = os.path.join(folder, f".{name}.{secrets.token_hex(4)}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as e:
+        raise OSError(e.errno, e.strerror, os.fspath(path)) from e
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            with contextlib.suppress(FileNotFoundError):
+                os.chmod(fh.fileno(), stat.S_IMODE(os.stat(target).st_mode))
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException as e:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if isinstance(e, OSError) and e.filename == tmp:
+            raise OSError(e.errno, e.strerror, os.fspath(path)) from e
+        raise
+    with contextlib.suppress(OSError):  # a folder cannot be fsynced everywhere
+        dir_fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
 
 
 __all__ = [
     "PLAN_FORMAT",
     "SUMMARY_KEYS",
     "field_force_magnitude",
+    "joints_csv_bytes",
     "joints_csv_header",
     "json_safe",
     "plan_figure",
     "plan_figure_png",
+    "plan_json_bytes",
     "plan_summary",
     "plan_to_dict",
     "scene_glb",
     "summary_table",
+    "write_atomic",
     "write_joints_csv",
+    "write_plan_figure",
     "write_plan_json",
     "write_scene_glb",
 ]

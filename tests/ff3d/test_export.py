@@ -8,6 +8,7 @@ import dataclasses
 import io
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -19,20 +20,25 @@ import pytest
 import trimesh
 import yaml
 
+from ff3d import export
 from ff3d import transforms as tf
 from ff3d.data import data_root, scene_file
 from ff3d.export import (
     PLAN_FORMAT,
     SUMMARY_KEYS,
     field_force_magnitude,
+    joints_csv_bytes,
     joints_csv_header,
     json_safe,
     plan_figure,
     plan_figure_png,
+    plan_json_bytes,
     plan_to_dict,
     scene_glb,
     summary_table,
+    write_atomic,
     write_joints_csv,
+    write_plan_figure,
     write_plan_json,
     write_scene_glb,
 )
@@ -102,7 +108,7 @@ def traj_off(case1: Scene) -> Trajectory:
 
 
 class FakeVerification:
-    """What the planner reads of ``ff3d.verify.Verification``: ``clearance`` (T,) and
+    """What the export reads of ``ff3d.trajectory.Verification``: ``clearance`` (T,) and
     ``summary()``, so the verified branch of the export is tested without the verifier."""
 
     def __init__(self, clearance: np.ndarray):
@@ -286,6 +292,91 @@ def test_write_plan_json(traj: Trajectory, tmp_path: Path) -> None:
     text = p.read_text()
     assert "NaN" not in text and "Infinity" not in text
     assert json.loads(text) == _dump(plan_to_dict(traj))
+    # the file is exactly the bytes: one compact line and a newline
+    assert p.read_bytes() == plan_json_bytes(traj)
+    assert text.endswith("}\n") and text.count("\n") == 1 and ": " not in text[:200]
+    assert os.listdir(tmp_path) == ["plan.json"]  # no temporary file left
+
+
+# ---------------------------------------------------------------------------------------
+# atomic files
+
+
+def test_a_failure_producing_the_bytes_leaves_the_file_untouched(
+    traj: Trajectory, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    p = tmp_path / "plan.json"
+    p.write_bytes(b"the plan of yesterday\n")
+
+    def broken(_traj: Trajectory) -> dict[str, Any]:
+        raise RuntimeError("the planner's arrays went away halfway")
+
+    monkeypatch.setattr(export, "plan_to_dict", broken)
+    with pytest.raises(RuntimeError, match="halfway"):
+        write_plan_json(traj, p)
+    assert p.read_bytes() == b"the plan of yesterday\n"
+    assert os.listdir(tmp_path) == ["plan.json"]
+
+
+@pytest.mark.parametrize("fails", ["fsync", "replace"])
+def test_a_failure_writing_leaves_the_file_untouched_and_no_temporary_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fails: str
+) -> None:
+    p = tmp_path / "plan.json"
+    p.write_bytes(b"old")
+    written: list[str] = []
+    real = getattr(os, fails)
+
+    def boom(*args: Any) -> None:
+        # the temporary file exists, in the same folder, with the new bytes so far
+        written.extend(n for n in os.listdir(tmp_path) if n != "plan.json")
+        raise OSError(28, "No space left on device", args[0] if fails == "replace" else None)
+
+    monkeypatch.setattr(os, fails, boom)
+    with pytest.raises(OSError, match="No space left") as e:
+        write_atomic(p, b"new " * 1000)
+    monkeypatch.setattr(os, fails, real)
+    assert written and written[0].startswith(".plan.json.") and written[0].endswith(".tmp")
+    assert p.read_bytes() == b"old"
+    assert os.listdir(tmp_path) == ["plan.json"]
+    if fails == "replace":  # the error names the file asked for, not the temporary one
+        assert e.value.filename == str(p)
+
+
+def test_an_interrupt_while_writing_leaves_no_temporary_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def interrupted(_fd: int) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_atomic(tmp_path / "a.csv", b"x")
+    assert os.listdir(tmp_path) == []
+
+
+def test_write_atomic_replaces_keeps_the_mode_and_writes_through_links(tmp_path: Path) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    p = tmp_path / "a.json"
+    write_atomic(p, b"1")
+    assert p.read_bytes() == b"1"
+    assert p.stat().st_mode & 0o777 == 0o666 & ~umask  # as open() would create it
+    p.chmod(0o640)
+    write_atomic(p, b"2")
+    assert p.read_bytes() == b"2" and p.stat().st_mode & 0o777 == 0o640
+    link = tmp_path / "latest.json"
+    link.symlink_to(p)
+    write_atomic(link, b"3")
+    assert link.is_symlink() and p.read_bytes() == b"3"
+    assert sorted(os.listdir(tmp_path)) == ["a.json", "latest.json"]
+
+
+def test_write_atomic_into_a_missing_folder_names_the_file(tmp_path: Path) -> None:
+    target = tmp_path / "no" / "plan.json"
+    with pytest.raises(FileNotFoundError) as e:
+        write_atomic(target, b"x")
+    assert e.value.filename == str(target)
 
 
 # ---------------------------------------------------------------------------------------
@@ -295,6 +386,8 @@ def test_write_plan_json(traj: Trajectory, tmp_path: Path) -> None:
 def test_joints_csv(traj: Trajectory, tmp_path: Path) -> None:
     p = tmp_path / "joints.csv"
     write_joints_csv(traj, p)
+    assert p.read_bytes() == joints_csv_bytes(traj)
+    assert p.read_bytes().count(b"\r\n") == traj.n_steps + 1  # csv's line ends
     with open(p, newline="") as fh:
         rows = list(csv.reader(fh))
     header, body = rows[0], rows[1:]
@@ -337,7 +430,8 @@ def _read_png(path_or_bytes: Path | bytes) -> np.ndarray:
 
 def test_plan_figure(traj: Trajectory, tmp_path: Path) -> None:
     p = tmp_path / "fig.png"
-    plan_figure(traj, p)
+    write_plan_figure(traj, p)
+    assert p.read_bytes() == plan_figure_png(traj)
     assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert p.stat().st_size > 30_000
     img = _read_png(p)
@@ -357,7 +451,7 @@ def test_plan_figure_compare_and_verified(
     assert float(img[..., :3].std()) > 0.05
     buf = io.BytesIO()
     plan_figure(verified, buf, compare=traj_off)
-    assert buf.getvalue()[:4] == b"\x89PNG"
+    assert buf.getvalue() == data
 
 
 def test_export_imports_matplotlib_lazily_and_never_pyplot(tmp_path: Path) -> None:
@@ -368,7 +462,7 @@ def test_export_imports_matplotlib_lazily_and_never_pyplot(tmp_path: Path) -> No
         "from ff3d.data import scene_file\n"
         "from ff3d.planner import plan\n"
         "from ff3d.scene import load_scene\n"
-        "ex.plan_figure(plan(load_scene(scene_file('case1_ceiling'))), sys.argv[1])\n"
+        "ex.write_plan_figure(plan(load_scene(scene_file('case1_ceiling'))), sys.argv[1])\n"
         "assert 'matplotlib' in sys.modules\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'plan_figure used pyplot'\n"
     )
@@ -452,6 +546,7 @@ def test_scene_glb_world_geometry(tmp_path: Path) -> None:
     path = tmp_path / "scene.glb"
     write_scene_glb(scene, path)
     assert path.read_bytes()[:4] == b"glTF"
+    assert path.read_bytes() == scene_glb(scene)
     loaded = trimesh.load(path)
     assert isinstance(loaded, trimesh.Scene)
     assert sorted(loaded.geometry) == sorted(o.name for o in scene.obstacles)
