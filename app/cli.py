@@ -107,7 +107,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if args.csv:
             export.write_joints_csv(traj, args.csv)
         if args.plot:
-            export.plan_figure(traj, args.plot, compare=off)
+            export.write_plan_figure(traj, args.plot, compare=off)
     except OSError as e:
         raise CLIError(f"cannot write {e.filename or ''}: {e.strerror or e}") from None
 
