@@ -63,13 +63,20 @@ def _engine() -> dict[str, Any]:
     }  # fmt: skip
 
 
+_ERRORS = frozenset(
+    {"DataPathError", "Escapes", "IKError", "InputError", "MeshError", "NotFound", "PlanError",
+     "RobotModelError", "SceneError"}
+)  # fmt: skip
+
+
 def __getattr__(name: str) -> Any:
-    """The engine's names, imported on first use (``import ff3d`` loads no kernels)."""
-    if name.startswith("__"):
-        raise AttributeError(name)
-    names = _engine()
-    if name not in names:
+    """The engine's names, imported on first use (``import ff3d`` loads no kernels).
+
+    Only the exported names: anything else (``from ff3d import transforms`` asks for a
+    submodule that is not loaded yet) is not this function's to import."""
+    if name not in __all__ or name in _ERRORS:
         raise AttributeError(f"module 'ff3d' has no attribute {name!r}")
+    names = _engine()
     globals().update(names)  # the submodule ``ff3d.verify`` is shadowed by the function
     return names[name]
 
