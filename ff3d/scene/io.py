@@ -318,7 +318,23 @@ def scene_from_dict(
     """
     base = Path(base_dir) if base_dir is not None else scenes_dir()
     if isinstance(doc, Mapping) and doc.get("format") == FORMAT_V1:
-        doc = upgrade_v1(doc)
+        try:
+            return _scene_from_dict(upgrade_v1(doc), source, base)
+        except SceneError as e:
+            raise _in_v1_names(e) from None
+    return _scene_from_dict(doc, source, base)
+
+
+def _in_v1_names(e: SceneError) -> SceneError:
+    """An error about an upgraded ``ff3d-scene/1`` document, in the names its file uses."""
+    *head, last = e.field.split(".")
+    old = {new: v1 for v1, new in _RENAMED.items()}.get(last)
+    if old is None:
+        return e
+    return SceneError(".".join([*head, old]), e.message, e.source)
+
+
+def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
     d = _Doc(doc, "", source)
     fmt = d.raw("format", FORMAT)
     if fmt != FORMAT:

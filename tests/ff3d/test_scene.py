@@ -255,6 +255,9 @@ def test_a_first_format_file_reads_as_the_same_scene() -> None:
     assert a.planner.speed_mps == 0.05 and a.stream.length_m == 0.35
     assert a.fields[0].v_max_mps == 0.4 and a.path.spacing_m == 0.004
     assert scene_to_dict(a)["format"] == FORMAT  # written in the current names
+    old["planner"]["dt"] = -1.0  # an error names the field as the old file spells it
+    e = _error(old)
+    assert e.field == "planner.dt" and "must be > 0" in e.message
 
 
 def test_every_tunable_parameter_is_read_checked_and_written_by_its_row() -> None:
