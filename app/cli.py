@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from app.defaults import DEFAULT_HOST
+from app.defaults import DEFAULT_API_PORT, DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
 from ff3d.data import list_scenes, scene_file
 from ff3d.errors import InputError, SceneError
 
@@ -43,8 +43,6 @@ if TYPE_CHECKING:
 EXIT_OK = 0
 EXIT_IK_FAILURE = 1
 EXIT_BAD_INPUT = 2
-
-DEFAULT_SCENE = "case1_ceiling"
 
 
 class CLIError(Exception):
@@ -246,18 +244,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("app", help="the browser app (viser)")
     p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
-    p.add_argument("--port", type=_port, default=8080, help="default: %(default)s")
+    p.add_argument("--port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
     p.set_defaults(func=cmd_app)
 
     p = sub.add_parser("api", help="the REST API")
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
-    p.add_argument("--port", type=_port, default=8000, help="default: %(default)s")
+    p.add_argument("--port", type=_port, default=DEFAULT_API_PORT, help="default: %(default)s")
     p.set_defaults(func=cmd_api)
 
     p = sub.add_parser("serve", help="the browser app and the REST API together")
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
-    p.add_argument("--api-port", type=_port, default=8000, help="default: %(default)s")
-    p.add_argument("--app-port", type=_port, default=8080, help="default: %(default)s")
+    p.add_argument("--api-port", type=_port, default=DEFAULT_API_PORT, help="default: %(default)s")
+    p.add_argument("--app-port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
     p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
     p.set_defaults(func=cmd_serve)
 

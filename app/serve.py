@@ -9,14 +9,14 @@ runs in worker processes, so neither server waits on the other.
 from __future__ import annotations
 
 from app.api import ApiSettings, create_api
-from app.defaults import DEFAULT_HOST
+from app.defaults import DEFAULT_API_PORT, DEFAULT_APP_PORT, DEFAULT_HOST
 from app.signals import stopped_by_signals
 
 
 def run_serve(
     host: str = DEFAULT_HOST,
-    api_port: int = 8000,
-    app_port: int = 8080,
+    api_port: int = DEFAULT_API_PORT,
+    app_port: int = DEFAULT_APP_PORT,
     scene: str | None = None,
     settings: ApiSettings | None = None,
 ) -> None:

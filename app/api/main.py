@@ -21,7 +21,7 @@ from app.api.jobs import JobStore
 from app.api.pool import PlanPool
 from app.api.routers import data, jobs, plan
 from app.api.settings import ENV_VARS, ApiSettings
-from app.defaults import DEFAULT_HOST
+from app.defaults import DEFAULT_API_PORT, DEFAULT_HOST
 from app.signals import stopped_by_signals
 
 log = logging.getLogger("ff3d.api")
@@ -94,7 +94,7 @@ def create_api(settings: ApiSettings | None = None) -> FastAPI:
 
 
 def run_api(
-    host: str = DEFAULT_HOST, port: int = 8000, settings: ApiSettings | None = None
+    host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, settings: ApiSettings | None = None
 ) -> None:
     """Serve the API with uvicorn until SIGINT or SIGTERM (``ff3d api``); blocking.
 

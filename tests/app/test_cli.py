@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import subprocess
@@ -20,7 +19,6 @@ from app.cli import main
 from ff3d.data import scene_file
 
 CASE1 = scene_file("case1_ceiling")
-HAS_VERIFY = importlib.util.find_spec("ff3d.verify") is not None
 
 
 def _script() -> list[str]:
@@ -32,15 +30,15 @@ def _scene_doc(**extra: Any) -> dict[str, Any]:
     """A small scene of its own (not one of scenes/, which are being redesigned): the arm
     under a ceiling, a duct beside the start of the path (its field pushes the stream)."""
     doc: dict[str, Any] = {
-        "format": "ff3d-scene/1",
+        "format": "ff3d-scene/2",
         "name": "cli_test",
         "robot": {
             "urdf": "denso_vs6556",
             "base": {"xyz": [0.0, 0.0, 2.0]},
             "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0],
         },
-        "stream": {"length": 0.3, "spot_margin": 0.02},
-        "planner": {"speed": 0.03, "dt": 0.1},
+        "stream": {"length_m": 0.3, "spot_margin_m": 0.02},
+        "planner": {"speed_mps": 0.03, "dt_s": 0.1},
         "obstacles": [
             {
                 "name": "ceiling",
@@ -115,13 +113,9 @@ def test_plan_writes_plan_csv_and_figure(
     assert lines[0].startswith("time_s,j1,j2,j3,j4,j5,j6,spot_x")
     assert len(lines) == T + 1
     assert png.stat().st_size > 30_000
-    if HAS_VERIFY:
-        assert np.shape(d["clearance_m"]) == (T,)
-        assert d["summary"]["min_clearance_m"] is not None
-        assert isinstance(d["summary"]["collisions"], list)
-    else:
-        assert d["clearance_m"] is None
-        assert "verification" in stderr  # says it planned without it
+    assert np.shape(d["clearance_m"]) == (T,)
+    assert d["summary"]["min_clearance_m"] is not None
+    assert isinstance(d["summary"]["collisions"], list)
 
 
 def test_plan_no_field_and_no_verify(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -231,9 +225,9 @@ def _bad_scenes(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     missing_mesh = _scene_doc()
     missing_mesh["obstacles"].append({"name": "part", "mesh": {"file": "nowhere.stl"}})
     nan_field = _scene_doc()
-    nan_field["planner"]["speed"] = math.nan
+    nan_field["planner"]["speed_mps"] = math.nan
     negative_dt = _scene_doc()
-    negative_dt["planner"]["dt"] = -0.1
+    negative_dt["planner"]["dt_s"] = -0.1
     nan_focus = _scene_doc()
     nan_focus["fields"] = [
         {"name": "stream", "link": "stream", "kf": 50, "kp": float("nan"), "er": 0.025}
@@ -241,8 +235,8 @@ def _bad_scenes(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     return {
         "unknown key": (_write(tmp_path, unknown, "unknown.yaml"), "planner.sped"),
         "missing mesh": (_write(tmp_path, missing_mesh, "mesh.yaml"), "obstacles[2].mesh.file"),
-        "nan": (_write(tmp_path, nan_field, "nan.yaml"), "planner.speed"),
-        "negative dt": (_write(tmp_path, negative_dt, "dt.yaml"), "planner.dt"),
+        "nan": (_write(tmp_path, nan_field, "nan.yaml"), "planner.speed_mps"),
+        "negative dt": (_write(tmp_path, negative_dt, "dt.yaml"), "planner.dt_s"),
         "nan in a field": (_write(tmp_path, nan_focus, "kp.yaml"), "fields[0].kp"),
     }
 
@@ -380,9 +374,9 @@ def test_app_refuses_a_bad_scene_before_starting(
 ) -> None:
     calls = _fake(monkeypatch, "app.viewer", "run_app")
     bad = _scene_doc()
-    bad["planner"]["dt"] = -1.0
+    bad["planner"]["dt_s"] = -1.0
     rc, _, err = _run(capsys, "app", "--scene", str(_write(tmp_path, bad)))
-    assert rc == 2 and "planner.dt" in err and calls == []
+    assert rc == 2 and "planner.dt_s" in err and calls == []
 
 
 def test_api_serve_bench_arguments(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -433,7 +427,7 @@ def test_console_script_end_to_end(tmp_path: Path) -> None:
     assert len((tmp_path / "j.csv").read_text().splitlines()) == T + 1
 
     bad = _scene_doc()
-    bad["planner"]["dt"] = -0.1
+    bad["planner"]["dt_s"] = -0.1
     r = subprocess.run(
         [*_script(), "check", str(_write(tmp_path, bad))],
         capture_output=True,
@@ -441,7 +435,7 @@ def test_console_script_end_to_end(tmp_path: Path) -> None:
         timeout=120,
     )
     assert r.returncode == 2
-    assert r.stderr.startswith("error: ") and "planner.dt" in r.stderr
+    assert r.stderr.startswith("error: ") and "planner.dt_s" in r.stderr
     assert "Traceback" not in r.stderr
 
     r = subprocess.run([*_script(), "scenes"], capture_output=True, text=True, timeout=120)
@@ -468,7 +462,6 @@ def test_module_entry_point(tmp_path: Path) -> None:
     )
 
 
-@pytest.mark.skipif(not HAS_VERIFY, reason="ff3d.verify has not landed")
 def test_plan_verified_by_default(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "v.json"
     rc, stdout, err = _run(capsys, "plan", str(CASE1), "--out", str(out))
