@@ -95,6 +95,7 @@ class PlanDrawing:
         self.robot: ViserUrdf | None = None
         self.ghost: ViserUrdf | None = None
         self.show_compare = False
+        self.show_robot = True
         self.root = server.scene.add_frame("/plan", show_axes=False)
         self.ghost_root = server.scene.add_frame("/ghost", show_axes=False, visible=False)
         sphere = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
@@ -139,7 +140,9 @@ class PlanDrawing:
             for old in (self.robot, self.ghost):
                 if old is not None:
                     old.remove()
-            self.robot_base = self.server.scene.add_frame("/robot", show_axes=False)
+            self.robot_base = self.server.scene.add_frame(
+                "/robot", show_axes=False, visible=self.show_robot
+            )
             self.robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
             self.ghost_base = self.server.scene.add_frame("/ghost/robot", show_axes=False)
             self.ghost = ViserUrdf(
@@ -151,6 +154,12 @@ class PlanDrawing:
             self._robot_key = key
             self._set_base(scene)
             self.robot.update_cfg(np.asarray(scene.robot.home, dtype=np.float64))
+
+    def set_robot_visible(self, show: bool) -> None:
+        with self._lock:
+            self.show_robot = show
+            if self.robot is not None:
+                self.robot_base.visible = show
 
     def _set_base(self, scene: Scene) -> None:
         T = np.asarray(scene.robot.T_world_base)
@@ -358,6 +367,11 @@ class PlanDrawing:
                 return np.zeros((0, 3))
             segs = np.concatenate(parts)
             return np.concatenate([segs[:1, 0], segs[:, 1]])
+
+
+def step_at(t: float, traj: Trajectory) -> int:
+    """The plan's step at time ``t`` (s), clamped to the plan."""
+    return int(np.clip(round(t / traj.scene.planner.dt_s), 0, max(traj.n_steps - 1, 0)))
 
 
 def planned_directions(traj: Trajectory) -> FloatArray:

@@ -1,8 +1,9 @@
 """Scene edits the app makes: pure functions from a :class:`~ff3d.scene.Scene` to a new
 one (the session applies them atomically), and the geometric queries behind them (ray
-picking, projection onto a work surface).
+picking, projection onto a work surface). Parameter edits are the parameter table's
+:func:`ff3d.scene.params.with_value`.
 
-Every function raises :class:`~ff3d.scene.SceneError` with a message for the user when
+Every function raises :class:`~ff3d.errors.SceneError` with a message for the user when
 an edit does not make sense (a waypoint on a surface the path is not on, deleting the
 surface the path is painted on...). Units: m, rad.
 """
@@ -374,37 +375,3 @@ def local_mesh(scene: Scene, name: str) -> trimesh.Trimesh:
     i = [o.name for o in scene.obstacles].index(name)
     mesh, _ = obstacle_mesh(scene.obstacles[i], scene.base_dir, f"obstacles[{i}]")
     return mesh
-
-
-# ---------------------------------------------------------------------------------------
-# parameters
-
-PLANNER_KEYS = ("speed_mps", "dt_s", "km", "ksp", "fields", "moment_mode")
-FIELD_KEYS = ("kf", "kp", "er")
-
-
-def set_planner(scene: Scene, **values: object) -> Scene:
-    """Planner parameters (``speed_mps``, ``dt_s``, ``km``, ``ksp``, ``fields``...)."""
-    bad = set(values) - set(PLANNER_KEYS)
-    if bad:
-        raise SceneError("planner", f"unknown parameter {', '.join(sorted(bad))}")
-    return scene.replace(planner=dataclasses.replace(scene.planner, **values))  # type: ignore[arg-type]
-
-
-def set_field(scene: Scene, name: str, **values: float) -> Scene:
-    """One protected link's Kf, Kp or Er."""
-    bad = set(values) - set(FIELD_KEYS)
-    if bad:
-        raise SceneError("fields", f"unknown parameter {', '.join(sorted(bad))}")
-    names = [f.name for f in scene.fields]
-    if name not in names:
-        raise SceneError("fields", f"no protected link {name!r}; links: {', '.join(names)}")
-    fields = tuple(
-        dataclasses.replace(f, **values) if f.name == name else f  # type: ignore[arg-type]
-        for f in scene.fields
-    )
-    return scene.replace(fields=fields)
-
-
-def set_stream_length(scene: Scene, length_m: float) -> Scene:
-    return scene.replace(stream=dataclasses.replace(scene.stream, length_m=float(length_m)))

@@ -7,9 +7,14 @@ drawing code never runs faster than the browser can use.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
+
+from ff3d.errors import report
+
+log = logging.getLogger(__name__)
 
 FPS = 30.0
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
@@ -61,6 +66,10 @@ class Playback:
             raise ValueError(f"playback speed must be > 0, got {speed}")
         with self._cond:
             self._speed = float(speed)
+
+    def set_loop(self, loop: bool) -> None:
+        """Start again at the end (or stop there)."""
+        self.loop = loop
 
     def set_duration(self, duration: float) -> None:
         """A new plan's length (s); the time is kept (clamped into it)."""
@@ -120,6 +129,4 @@ class Playback:
             try:
                 self._on_frame(t, playing)
             except Exception as e:  # drawing must not kill the clock
-                from app.viewer.session import describe_error
-
-                describe_error(e)
+                report(e, log)

@@ -115,6 +115,16 @@ def _axes(y_label: str, t: float | None) -> tuple[up.Axis, ...]:
     )
 
 
+def build(server: viser.ViserServer) -> Charts:
+    """The charts, in a "Plots" panel docked on the left of the view."""
+    panel = server.gui.add_panel()
+    with panel.add_tab("Plots", viser.Icon.CHART_LINE):
+        charts = Charts(server.gui)
+    panel.dock_left()
+    panel.set_width(380)
+    return charts
+
+
 class Charts:
     """The four charts and the playback cursor on them (thread-safe)."""
 

@@ -1,6 +1,7 @@
 """The editable scene in the 3D view: obstacle meshes (work surfaces marked), the
-waypoints (the selected one numbered) and the straight path between them, and the two gizmos
-(one on the selected obstacle, one on the selected waypoint).
+waypoints (the selected one numbered) and the straight path between them, the two gizmos
+(one on the selected obstacle, one on the selected waypoint), and where the camera
+starts.
 
 :meth:`SceneView.update` draws a scene by difference with what is drawn: a moved
 obstacle changes one pose, an edited one resends only its own mesh.
@@ -8,6 +9,8 @@ obstacle changes one pose, an edited one resends only its own mesh.
 
 from __future__ import annotations
 
+import contextlib
+import math
 import re
 import threading
 from dataclasses import dataclass
@@ -16,7 +19,7 @@ import numpy as np
 import viser
 
 from app.viewer import palette
-from app.viewer.editing import local_mesh
+from app.viewer.editing import local_mesh, pick
 from ff3d import transforms as tf
 from ff3d.scene import Scene
 
@@ -34,6 +37,27 @@ def mix(
     c = np.clip((1 - amount) * np.asarray(rgb, dtype=np.float64) + amount * np.asarray(tint), 0, 1)
     r, g, b = (round(255 * float(x)) for x in c)
     return (r, g, b)
+
+
+def camera_view(scene: Scene, distance: float = 2.1) -> tuple[np.ndarray, np.ndarray]:
+    """A look-at target (between the robot and its path) and a camera position from
+    which no obstacle hides it (the first clear one of a few directions around it)."""
+    base = np.asarray(scene.robot.T_world_base)[:3, 3]
+    target = base + np.array([0.0, 0.0, 0.5])
+    if scene.path is not None and scene.path.waypoints:
+        c = np.mean([w.point for w in scene.path.waypoints], axis=0)
+        target = 0.5 * (target + c)
+    candidates = []
+    for elev in (-0.15, 0.1, -0.4):
+        for az in (-60.0, -120.0, -30.0, -150.0, 60.0, 120.0, 30.0, 150.0, 0.0, 180.0, -90.0, 90.0):
+            a = math.radians(az)
+            d = np.array([math.cos(a), math.sin(a), elev])
+            candidates.append(d / np.linalg.norm(d))
+    for d in candidates:
+        hit = pick(scene, target, d)
+        if hit is None or hit.distance > distance:
+            return target, target + distance * d
+    return target, target + distance * candidates[0]
 
 
 @dataclass
@@ -66,6 +90,19 @@ class SceneView:
         )
         self.gizmo_target: str | None = None  # the obstacle the gizmo is on
         self.gizmo_waypoint: int | None = None
+
+    def aim_camera(self, scene: Scene) -> None:
+        """Aim the initial camera (and every open tab's) at the robot and the path, from
+        a side no obstacle hides."""
+        target, position = camera_view(scene)
+        cam = self.server.initial_camera
+        cam.look_at = tuple(target)
+        cam.position = tuple(position)
+        cam.up = (0.0, 0.0, 1.0)
+        for client in self.server.get_clients().values():
+            with contextlib.suppress(Exception):  # the tab may have gone meanwhile
+                client.camera.look_at = tuple(target)
+                client.camera.position = tuple(position)
 
     def update(
         self,

@@ -3,7 +3,9 @@ that drive it the way a browser does.
 
 Gizmo drags go through viser's own handler for the client's transform-controls messages
 (:func:`app.measure.send_gizmo`), so the handle's pose is updated and the registered
-callbacks are dispatched exactly as for a browser.
+callbacks are dispatched exactly as for a browser. Clicks in the 3D view and uploads
+reach the app's callbacks as viser delivers a browser's (:func:`click`, :func:`upload`):
+they go through the app's wiring, messages and all.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ import viser
 from app.measure import send_gizmo
 from app.viewer import AppHandle, start_app
 from ff3d.data import list_scenes
+
+#: float32 on the wire (viser stores positions, scales and points as float32)
+F32 = 2e-6
 
 
 def case_names() -> list[str]:
@@ -50,6 +55,30 @@ def drag(
     for phase in phases:
         send_gizmo(h.server, handle, phase, position=position, wxyz=wxyz)
     h.app.wait_gizmo_events()
+
+
+def click(h: AppHandle, origin: Any, direction: Any) -> None:
+    """A click in the 3D view along the ray ``origin + t * direction``, delivered to the
+    scene's click callbacks as viser does a browser's (here in this thread)."""
+    event = viser.SceneClickEvent(
+        client=None,  # type: ignore[arg-type]  # no browser: no toast
+        client_id=0,
+        ray_origin=tuple(float(x) for x in origin),  # type: ignore[arg-type]
+        ray_direction=tuple(float(x) for x in direction),  # type: ignore[arg-type]
+        screen_pos=(0.5, 0.5),
+        modifier=None,
+    )
+    for entry in list(h.server.scene._scene_pointer_cb):
+        if entry.event_type == "click":
+            entry.callback(event)
+
+
+def upload(handle: viser.GuiUploadButtonHandle, name: str, content: bytes) -> None:
+    """A file uploaded through ``handle``, its callbacks called as viser calls them when
+    a browser's upload completes (here in this thread)."""
+    handle._impl.value = viser.UploadedFile(name=name, content=content)
+    for cb in list(handle._impl.update_cb):
+        cb(viser.GuiEvent(client=None, client_id=None, target=handle))
 
 
 def ray_to(point: Any, from_offset: Any = (0.0, 0.0, -1.0)) -> tuple[np.ndarray, np.ndarray]:

@@ -89,7 +89,7 @@ def test_browser_connects_shows_robot_and_replans(app: AppHandle, browser: Any, 
     r = h.app.wait_drawn()
     assert len(r.scene.obstacles) == n + 1 and r.scene.obstacles[-1].shape == "box"
     assert len(r.traj.obstacle_names) == n + 1
-    assert h.app.selected_obstacle == "box" and h.app.view.obstacle_gizmo.visible
+    assert h.app.actions.selected_obstacle == "box" and h.app.view.obstacle_gizmo.visible
 
     # drag the gizmo's x arrow with the mouse: the box moves along x and it re-plans
     client = next(iter(h.server.get_clients().values()))
@@ -111,7 +111,7 @@ def test_browser_connects_shows_robot_and_replans(app: AppHandle, browser: Any, 
         page.mouse.move(*(start + d * 27 * i))
     page.mouse.up()
     wait_until(lambda: h.session.generation > g, what="the drag's edit")
-    wait_until(lambda: not h.app.dragging, what="the drag's end")
+    wait_until(lambda: not h.app.wire.dragging, what="the drag's end")
     r = h.app.wait_drawn()
     T = r.scene.obstacle("box").T_world_obstacle
     assert T[0, 3] - x0 > 0.01, f"the box moved {T[0, 3] - x0:+.4f} m along x"

@@ -1,0 +1,328 @@
+"""What a user can do in the app, one method each; the controls' callbacks call these.
+
+An action edits the shared :class:`~app.viewer.session.Session` through a pure scene
+edit (:mod:`app.viewer.editing`, :func:`ff3d.scene.params.with_value`), changes the
+selection, or moves the playback. It raises an :class:`~ff3d.errors.InputError` when it
+cannot be done (the wiring shows the message); it never waits for a plan. The selection
+(one obstacle, one waypoint) belongs to the app, not to the scene: it is not undone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from app.viewer import editing
+from app.viewer.drawing import PlanDrawing
+from app.viewer.exports import export_file
+from app.viewer.playback import Playback
+from app.viewer.scene_view import SceneView
+from app.viewer.session import Session
+from app.viewer.wiring import Client, Wiring
+from ff3d import transforms as tf
+from ff3d.data import list_scenes, scene_file, scenes_dir
+from ff3d.errors import NotFound, SceneError
+from ff3d.scene import Scene, load_scene, parse_scene_text
+from ff3d.scene.params import Param, with_value
+
+#: What a click in the 3D view does (the path controls' dropdown).
+CLICK_ADDS, CLICK_SELECTS, CLICK_NOTHING = CLICK_MODES = (
+    "adds a waypoint",
+    "selects an obstacle",
+    "does nothing",
+)
+
+
+def _n_waypoints(scene: Scene) -> int:
+    return 0 if scene.path is None else len(scene.path.waypoints)
+
+
+class Actions:
+    """The user's actions on one app (every tab's widgets call the same one).
+
+    Args:
+        session: the shared scene, its undo history and its plans.
+        view, drawing: the 3D view of the scene and of the plan.
+        playback: the playback clock.
+        wire: how the controls call these (and where messages go).
+        redraw: draws the scene and syncs the widgets; called after a selection
+            changes and after a refused edit (the widgets show the scene's values).
+    """
+
+    def __init__(
+        self,
+        session: Session,
+        view: SceneView,
+        drawing: PlanDrawing,
+        playback: Playback,
+        wire: Wiring,
+        redraw: Callable[[], None],
+    ):
+        self.session = session
+        self.view = view
+        self.drawing = drawing
+        self.playback = playback
+        self.wire = wire
+        self._redraw = redraw
+        self.geometry = editing.GeometryCache()
+        self._lock = threading.Lock()
+        self.selected_obstacle: str | None = None
+        self.selected_waypoint: int | None = None
+        self.last_export: tuple[str, bytes] | None = None
+
+    def notify(self, text: str, client: Client = None) -> None:
+        self.wire.messages.notify(text, client=client)
+
+    def _edit(self, change: Callable[[Scene], Scene], label: str, **kw: Any) -> int:
+        """A session edit; a refused one puts the widgets back to the scene's values."""
+        try:
+            return self.session.edit(change, label, **kw)
+        except Exception:
+            self._redraw()
+            raise
+
+    # -- selection ---------------------------------------------------------------------
+    def selection(self, scene: Scene) -> tuple[str | None, int | None]:
+        """The selected obstacle and waypoint, dropped or clamped to what ``scene`` has."""
+        with self._lock:
+            if self.selected_obstacle not in [o.name for o in scene.obstacles]:
+                self.selected_obstacle = None
+            n = _n_waypoints(scene)
+            if self.selected_waypoint is not None and not 0 <= self.selected_waypoint < n:
+                self.selected_waypoint = n - 1 if n else None
+            return self.selected_obstacle, self.selected_waypoint
+
+    def select_waypoint(self, index: int | None) -> None:
+        with self._lock:
+            self.selected_waypoint = index
+        self._redraw()
+
+    def select_obstacle(self, name: str | None) -> None:
+        with self._lock:
+            self.selected_obstacle = name
+        self._redraw()
+
+    def _selected_waypoint(self) -> int:
+        with self._lock:
+            i = self.selected_waypoint
+        if i is None:
+            raise SceneError(
+                "path", "select a waypoint first (click its marker or pick it in the list)"
+            )
+        return i
+
+    # -- the 3D view -------------------------------------------------------------------
+    def handle_click(
+        self, origin: Any, direction: Any, mode: str = CLICK_ADDS, client: Client = None
+    ) -> None:
+        """A click in the 3D view (a ray from the camera): per ``mode``, add a waypoint
+        on a work surface (or select the waypoint clicked), or select an obstacle."""
+        if mode == CLICK_NOTHING:
+            return
+        scene = self.session.scene
+        o = np.asarray(origin, dtype=np.float64)
+        d = np.asarray(direction, dtype=np.float64)
+        if mode == CLICK_ADDS and (i := editing.pick_waypoint(scene, o, d)) is not None:
+            self.select_waypoint(i)
+            return
+        hit = editing.pick(scene, o, d)
+        if mode == CLICK_SELECTS:
+            self.select_obstacle(None if hit is None else hit.obstacle)
+        elif hit is None:
+            self.notify("The click met nothing; click a work surface to add a waypoint.", client)
+        elif not hit.work_surface:
+            work = ", ".join(x.name for x in scene.obstacles if x.work_surface)
+            raise SceneError(
+                "path.surface",
+                f"{hit.obstacle!r} is not a work surface; waypoints go on "
+                f"{work or 'a work surface'}",
+            )
+        else:
+            self.add_waypoint(hit.obstacle, hit.point)
+
+    # -- the path ----------------------------------------------------------------------
+    def add_waypoint(self, surface: str, point: Any) -> int:
+        """A waypoint on ``surface`` after the selected one (or at the end); selects it."""
+        with self._lock:
+            after = self.selected_waypoint
+            n = _n_waypoints(self.session.scene)
+            if after is not None and after >= n:
+                after = None
+            self.selected_waypoint = n if after is None else after + 1
+        try:
+            return self.session.edit(
+                lambda s: editing.add_waypoint(s, surface, np.asarray(point), after=after),
+                "add waypoint",
+            )
+        except Exception:
+            with self._lock:
+                self.selected_waypoint = after
+            raise
+
+    def insert_waypoint(self) -> int:
+        """A waypoint halfway to the next one after the selected one; selects it."""
+        i = self._selected_waypoint()
+        gen = self.session.edit(
+            lambda s: editing.insert_waypoint(s, self.geometry.get(s), i), "insert waypoint"
+        )
+        self.select_waypoint(i + 1)
+        return gen
+
+    def delete_waypoint(self) -> int:
+        i = self._selected_waypoint()
+        gen = self.session.edit(lambda s: editing.delete_waypoint(s, i), "delete waypoint")
+        n = _n_waypoints(self.session.scene)
+        self.select_waypoint(min(i, n - 1) if n else None)
+        return gen
+
+    def clear_path(self) -> int:
+        with self._lock:
+            self.selected_waypoint = None
+        return self.session.edit(editing.clear_path, "clear path")
+
+    def set_follow_surface(self, follow: bool) -> int:
+        def change(s: Scene) -> Scene:
+            if s.path is None:
+                raise SceneError("path", "there is no path yet")
+            return s.replace(path=dataclasses.replace(s.path, follow_surface=follow))
+
+        return self._edit(change, "follow surface")
+
+    def move_waypoint(self, index: int, position: Any, serial: int = 0) -> int:
+        """Waypoint ``index`` to the surface point nearest ``position``; the events of one
+        drag (``serial``) are one undo step."""
+        return self.session.edit(
+            lambda s: editing.move_waypoint(s, self.geometry.get(s), index, np.asarray(position)),
+            f"move waypoint {index + 1}",
+            coalesce=("waypoint", index, serial),
+        )
+
+    def drag_waypoint(self, pose: tuple[np.ndarray, np.ndarray], serial: int) -> None:
+        """A waypoint gizmo event: move the waypoint the gizmo is on."""
+        i = self.view.gizmo_waypoint
+        if i is not None:
+            self.move_waypoint(i, pose[1], serial)
+
+    # -- obstacles ---------------------------------------------------------------------
+    def move_obstacle(self, name: str, T_world_obstacle: Any, serial: int = 0) -> int:
+        return self.session.edit(
+            lambda s: editing.move_obstacle(s, name, np.asarray(T_world_obstacle)),
+            f"move {name}",
+            coalesce=("obstacle", name, serial),
+        )
+
+    def drag_obstacle(self, pose: tuple[np.ndarray, np.ndarray], serial: int) -> None:
+        """An obstacle gizmo event: move the obstacle the gizmo is on."""
+        name = self.view.gizmo_target
+        if name is not None:
+            self.move_obstacle(name, tf.make_pose(tf.matrix_from_quat(pose[0]), pose[1]), serial)
+
+    def add_primitive(self, shape: str) -> int:
+        """A box, cylinder or sphere beside the path; selects it."""
+        gen = self.session.edit(lambda s: editing.add_primitive(s, shape), f"add {shape}")
+        self.select_obstacle(self.session.scene.obstacles[-1].name)
+        return gen
+
+    def add_mesh(self, filename: str, data: bytes, scale: float = 1.0) -> int:
+        """An uploaded mesh (``scale``: its unit in m) beside the path; selects it."""
+        gen = self.session.edit(
+            lambda s: editing.add_mesh(s, filename, data, scale), f"add {filename}"
+        )
+        name = self.session.scene.obstacles[-1].name
+        self.select_obstacle(name)
+        self.notify(f"Added mesh {name!r}: drag it into place with the gizmo.")
+        return gen
+
+    def delete_obstacle(self) -> int:
+        with self._lock:
+            name = self.selected_obstacle
+        if name is None:
+            raise SceneError("obstacles", "select an obstacle first")
+        gen = self.session.edit(lambda s: editing.delete_obstacle(s, name), f"delete {name}")
+        self.select_obstacle(None)
+        return gen
+
+    # -- the whole scene ---------------------------------------------------------------
+    def open_case(self, name: str) -> int:
+        if name not in list_scenes():
+            raise NotFound(f"no scene {name!r} in scenes/")
+        return self.open_scene(load_scene(scene_file(name)))
+
+    def open_scene_file(self, filename: str, content: bytes) -> int:
+        """An uploaded scene file (YAML or JSON); the meshes it names are looked up in
+        ``scenes/`` and may not leave it."""
+        if not filename.lower().endswith((".yaml", ".yml", ".json")):
+            raise SceneError("", f"{filename!r}: a scene file ends in .yaml, .yml or .json")
+        try:
+            text = content.decode("utf-8")
+        except UnicodeDecodeError:
+            raise SceneError("", f"{filename!r} is not a text file (UTF-8)") from None
+        return self.open_scene(parse_scene_text(text, source=filename, base_dir=scenes_dir()))
+
+    def open_scene(self, scene: Scene) -> int:
+        """Replace the scene (undoable); the selection is cleared, playback restarts."""
+        with self._lock:
+            self.selected_obstacle = None
+            self.selected_waypoint = None
+        self.playback.pause()
+        self.playback.seek(0.0)
+        gen = self.session.load(scene, f"open {scene.name}")
+        self.view.aim_camera(scene)
+        self.notify(f"Opened {scene.name!r}.")
+        return gen
+
+    def undo(self, client: Client = None) -> None:
+        if not self.session.undo():
+            self.notify("Nothing to undo.", client)
+
+    def redo(self, client: Client = None) -> None:
+        if not self.session.redo():
+            self.notify("Nothing to redo.", client)
+
+    # -- parameters --------------------------------------------------------------------
+    def set_param(self, p: Param, value: Any, link: str | None = None) -> int:
+        """Parameter ``p`` (of protected link ``link`` for a field's) set to ``value`` (SI),
+        checked by its row of the table; consecutive edits of one parameter (a slider
+        being moved) are one undo step."""
+        what = p.label if link is None else f"{link} {p.label}"
+        return self._edit(
+            lambda s: with_value(s, p, value, link),
+            f"set {what}",
+            coalesce=("param", p.path, link),
+            validate=True,
+        )
+
+    # -- playback and what is shown ----------------------------------------------------
+    def play_pause(self) -> bool:
+        """Play, or pause if playing; whether it plays now."""
+        if self.playback.playing:
+            self.playback.pause()
+        else:
+            self.playback.play()
+        return self.playback.playing
+
+    def jump_to(self, t: float) -> None:
+        """Pause and show time ``t`` (s)."""
+        self.playback.pause()
+        self.playback.seek(t)
+
+    def show_compare(self, show: bool) -> None:
+        self.drawing.set_show_compare(show)
+
+    def show_robot(self, show: bool) -> None:
+        self.drawing.set_robot_visible(show)
+
+    # -- export ------------------------------------------------------------------------
+    def export(self, kind: str, client: Client = None) -> tuple[str, bytes]:
+        """Export ``kind`` (:data:`~app.viewer.exports.EXPORTS`) of the newest plan and
+        the current scene, as a download to ``client``'s tab."""
+        filename, data = export_file(kind, self.session.scene, self.session.latest)
+        self.last_export = (filename, data)
+        if client is not None:
+            client.send_file_download(filename, data, save_immediately=True)
+        self.notify(f"Exported {filename} ({len(data) / 1024:.1f} KiB).")
+        return filename, data

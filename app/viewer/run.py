@@ -1,0 +1,79 @@
+"""Serving the app: :func:`start_app` (non-blocking, for the combined server, the tests
+and the measurements) and :func:`run_app` (``ff3d app``, until Ctrl-C)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import viser
+
+from app.viewer.app import ViewerApp
+from app.viewer.session import Session
+from ff3d.data import scene_file
+from ff3d.errors import SceneError
+from ff3d.scene import Scene, load_scene
+
+DEFAULT_SCENE = "case1_ceiling"
+
+
+def resolve_scene(scene: str | Path | None) -> Scene:
+    """A scene name in ``scenes/`` or a scene file path (the operator's command line)."""
+    if scene is None:
+        return load_scene(scene_file(DEFAULT_SCENE))
+    p = Path(scene)
+    if p.is_file():
+        return load_scene(p)
+    if any(sep in str(scene) for sep in ("/", "\\")):
+        raise SceneError("", "no such scene file", str(scene))
+    return load_scene(scene_file(str(scene)))
+
+
+@dataclass
+class AppHandle:
+    """A running app: its viser server, its session, and how to stop it."""
+
+    server: viser.ViserServer
+    session: Session
+    app: ViewerApp
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+
+    def stop(self) -> None:
+        self.app.close()
+        self.server.stop()
+
+
+def start_app(
+    scene: str | None = None, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False
+) -> AppHandle:
+    """Serve the app (non-blocking) with ``scene`` (a name in ``scenes/`` or a file;
+    default ``case1_ceiling``) loaded; ``port=0`` picks a free port."""
+    loaded = resolve_scene(scene)
+    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    try:
+        session = Session(loaded, start=False)  # the app starts it once it listens
+        app = ViewerApp(server, session)
+    except BaseException:
+        server.stop()
+        raise
+    return AppHandle(server=server, session=session, app=app)
+
+
+def run_app(scene: str | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
+    """Serve the app until Ctrl-C; prints the URL."""
+    handle = start_app(scene, host=host, port=port)
+    print(
+        f"ff3d app: {handle.url}  (scene {handle.session.scene.name!r}; Ctrl-C stops)", flush=True
+    )
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        print("ff3d app: stopped", flush=True)
+    finally:
+        handle.stop()
+    return 0

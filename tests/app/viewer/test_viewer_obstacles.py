@@ -1,0 +1,98 @@
+"""Obstacles in the app (a real ViserServer in process): the gizmo moves one (the path
+rides along with its work surface), add and delete, and a burst of drag events ends on
+the newest plan."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.viewer import AppHandle
+from ff3d import transforms as tf
+from ff3d.scene.geometry import _mesh_cached
+from tests.app.conftest import F32, drag, wait_until
+
+
+def test_dragging_an_obstacle_replans_without_rebuilding_meshes(app: AppHandle) -> None:
+    r0 = app.app.result
+    app.app.controls.obstacles.obstacle.value = "ventilator"
+    gizmo = app.app.view.obstacle_gizmo
+    assert gizmo.visible
+    T0 = app.session.scene.obstacle("ventilator").T_world_obstacle
+    np.testing.assert_allclose(gizmo.position, T0[:3, 3], atol=F32)
+    assert "**ventilator**" in app.app.controls.obstacles.pose.content
+    R = tf.matrix_from_rpy([0.0, 0.0, 0.2]) @ T0[:3, :3]
+    target = T0[:3, 3] + [0.0, 0.0, -0.12]  # lower the duct into the stream's way
+    misses = _mesh_cached.cache_info().misses
+    g = app.session.generation
+    drag(app, gizmo, target, tf.quat_from_matrix(R))
+    wait_until(lambda: app.session.generation > g, what="edit")
+    r = app.app.wait_drawn()
+    T = r.scene.obstacle("ventilator").T_world_obstacle
+    np.testing.assert_allclose(T[:3, 3], target, atol=1e-6)
+    np.testing.assert_allclose(T[:3, :3], R, atol=1e-6)
+    mesh = app.app.view._drawn["ventilator"].handle
+    np.testing.assert_allclose(mesh.position, target, atol=F32)
+    assert _mesh_cached.cache_info().misses == misses  # poses only: no mesh rebuilt
+    # the fields felt it: the closest obstacle points moved
+    assert not np.allclose(r.traj.min_point, r0.traj.min_point[: len(r.traj.min_point)], atol=1e-6)
+
+
+def test_dragging_the_work_surface_carries_the_path(app: AppHandle) -> None:
+    app.app.controls.obstacles.obstacle.value = "ceiling"
+    T0 = app.session.scene.obstacle("ceiling").T_world_obstacle
+    wps0 = np.array([w.point for w in app.session.scene.path.waypoints])
+    g = app.session.generation
+    drag(app, app.app.view.obstacle_gizmo, T0[:3, 3] + [0.02, -0.03, 0.04])
+    wait_until(lambda: app.session.generation > g, what="edit")
+    r = app.app.wait_drawn()
+    wps = np.array([w.point for w in r.scene.path.waypoints])
+    np.testing.assert_allclose(wps - wps0, np.tile([0.02, -0.03, 0.04], (len(wps), 1)), atol=1e-9)
+    assert r.error is None  # still on the surface: it plans
+
+
+def test_add_and_delete_obstacles(app: AppHandle) -> None:
+    c = app.app.controls.obstacles
+    n = len(app.session.scene.obstacles)
+    for shape in ("box", "cylinder", "sphere"):
+        c.add_shape.value = shape  # a click on that button of the group
+    scene = app.session.scene
+    assert [o.shape for o in scene.obstacles[n:]] == ["box", "cylinder", "sphere"]
+    assert app.app.actions.selected_obstacle == scene.obstacles[-1].name
+    r = app.app.wait_drawn()
+    assert r.traj is not None and len(r.traj.obstacle_names) == n + 3
+    assert set(app.app.view._drawn) == {o.name for o in scene.obstacles}
+    c.delete.value = True
+    assert len(app.session.scene.obstacles) == n + 2
+    assert set(app.app.view._drawn) == {o.name for o in app.session.scene.obstacles}
+    # the surface the path is painted on cannot go while the path is on it
+    c.obstacle.value = "ceiling"
+    before = app.session.scene
+    c.delete.value = True
+    assert "clear the path first" in app.app.messages.markdown.content
+    assert app.session.scene is before
+
+
+def test_rapid_edits_end_on_the_newest_plan(app: AppHandle) -> None:
+    drawn: list[int] = []
+    app.session.subscribe(lambda r, what: drawn.append(r.generation) if what == "plan" else None)
+    app.app.controls.obstacles.obstacle.value = "flank"
+    gizmo = app.app.view.obstacle_gizmo
+    T0 = app.session.scene.obstacle("flank").T_world_obstacle
+    drag(app, gizmo, T0[:3, 3], phases=("start",))
+    assert app.app.wire.dragging == {"obstacle"}
+    for i in range(1, 31):
+        drag(app, gizmo, T0[:3, 3] + [0.0, 0.001 * i, 0.0], phases=("update",))
+    drag(app, gizmo, T0[:3, 3] + [0.0, 0.030, 0.0], phases=("end",))
+    assert not app.app.wire.dragging
+    final = T0[:3, 3] + [0.0, 0.030, 0.0]
+    wait_until(
+        lambda: np.allclose(app.session.scene.obstacle("flank").T_world_obstacle[:3, 3], final),
+        what="last pose applied",
+    )
+    r = app.app.wait_drawn()
+    assert r.generation == app.session.generation
+    np.testing.assert_allclose(r.scene.obstacle("flank").T_world_obstacle[:3, 3], final)
+    assert drawn == sorted(drawn)  # never an older plan over a newer one
+    # one drag, one undo step
+    app.session.undo()
+    np.testing.assert_allclose(app.session.scene.obstacle("flank").T_world_obstacle, T0)

@@ -1,0 +1,100 @@
+"""Path authoring in the app (a real ViserServer in process): clicks on the work surface
+add waypoints, the waypoint gizmo keeps them on it, insert, delete, clear and undo."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.viewer import AppHandle
+from app.viewer.controls.path import NONE
+from tests.app.conftest import F32, click, drag, ray_to, wait_until
+
+
+def test_clicks_on_the_work_surface_add_waypoints_and_plan(app: AppHandle) -> None:
+    a, b = (0.10, 0.0, 3.0), (0.30, 0.0, 3.0)
+    app.app.actions.clear_path()
+    r = app.app.wait_drawn()
+    assert r.traj is None and "0 waypoints" in r.error
+    click(app, *ray_to(a))
+    assert "1 waypoint" in app.app.wait_drawn().error
+    click(app, *ray_to(b))
+    r = app.app.wait_drawn()
+    assert r.error is None and r.traj is not None
+    # the ray met the ceiling's underside exactly where it was aimed
+    np.testing.assert_allclose(r.traj.path.waypoints, [a, b], atol=1e-9)
+    np.testing.assert_allclose(app.app.view.markers.batched_positions, [a, b], atol=F32)
+    waypoint = app.app.controls.path.waypoint
+    assert waypoint.options == (NONE, "1", "2")
+    assert waypoint.value == "2"  # the new one is selected
+
+
+def test_a_click_off_the_work_surfaces_says_so_and_changes_nothing(app: AppHandle) -> None:
+    scene, g = app.session.snapshot()
+    wall = scene.obstacle("wall").T_world_obstacle[:3, 3]
+    # from inside the room towards the wall (-y), below the flank
+    click(app, wall + np.array([0.0, 1.0, -0.5]), np.array([0.0, -1.0, 0.0]))
+    assert "'wall' is not a work surface" in app.app.messages.markdown.content
+    assert app.session.generation == g and app.session.scene is scene
+
+
+def test_the_click_mode_selects_obstacles_or_does_nothing(app: AppHandle) -> None:
+    c = app.app.controls.path
+    scene, g = app.session.snapshot()
+    c.click_mode.value = "selects an obstacle"
+    click(app, *ray_to((0.2, 0.0, 3.0)))
+    assert app.app.actions.selected_obstacle == "ceiling"
+    assert app.app.controls.obstacles.obstacle.value == "ceiling"
+    c.click_mode.value = "does nothing"
+    click(app, *ray_to((0.3, 0.0, 3.0)))
+    assert app.session.generation == g and app.session.scene is scene
+
+
+def test_dragging_a_waypoint_keeps_it_on_the_surface_and_replans(app: AppHandle) -> None:
+    scene = app.session.scene
+    app.app.controls.path.waypoint.value = "3"
+    gizmo = app.app.view.waypoint_gizmo
+    assert gizmo.visible
+    np.testing.assert_allclose(gizmo.position, scene.path.waypoints[2].point, atol=F32)
+    g = app.session.generation
+    target = np.array(scene.path.waypoints[2].point) + [0.03, 0.05, -0.08]  # 8 cm off it
+    drag(app, gizmo, target)
+    wait_until(lambda: app.session.generation > g, what="edit")
+    r = app.app.wait_drawn()
+    moved = np.array(app.session.scene.path.waypoints[2].point)
+    np.testing.assert_allclose(moved, [target[0], target[1], 3.0], atol=1e-9)  # projected
+    np.testing.assert_allclose(r.traj.path.waypoints[2], moved, atol=1e-9)
+    # after the drag the gizmo snaps back onto the surface
+    wait_until(lambda: abs(gizmo.position[2] - 3.0) < 1e-5, what="gizmo snapped")
+    # the whole drag is one undo step
+    app.session.undo()
+    np.testing.assert_allclose(
+        app.session.scene.path.waypoints[2].point, scene.path.waypoints[2].point
+    )
+
+
+def test_insert_delete_clear_undo(app: AppHandle) -> None:
+    c, actions = app.app.controls.path, app.app.actions
+    wps0 = [w.point for w in app.session.scene.path.waypoints]
+    c.waypoint.value = "1"
+    c.insert.value = True  # the button's click
+    wps = [w.point for w in app.session.scene.path.waypoints]
+    assert len(wps) == len(wps0) + 1
+    np.testing.assert_allclose(wps[1], 0.5 * (np.array(wps0[0]) + wps0[1]), atol=1e-9)
+    assert c.waypoint.value == "2"
+    c.delete.value = True
+    assert [w.point for w in app.session.scene.path.waypoints] == wps0
+    c.clear.value = True
+    r = app.app.wait_drawn()
+    assert r.traj is None and "click a work surface" in app.app.controls.status.summary.content
+    assert not app.app.drawing.root.visible  # no stale plan on screen
+    assert not c.undo.disabled and c.redo.disabled
+    c.undo.value = True
+    r = app.app.wait_drawn()
+    assert [w.point for w in r.scene.path.waypoints] == wps0 and r.traj is not None
+    assert app.app.drawing.root.visible
+    assert not c.redo.disabled
+    # an action that cannot work says why in the panel
+    c.waypoint.value = NONE
+    c.insert.value = True
+    assert "select a waypoint first" in app.app.messages.markdown.content
+    assert actions.selected_waypoint is None
