@@ -1,7 +1,7 @@
 """The shared state of the browser app and the planning workers behind it.
 
-One :class:`Session` holds the scene every browser tab edits (the package's README
-section, "One scene for every tab", says why it is shared). Edits are short and thread-safe: each replaces the frozen
+One :class:`Session` holds the scene every browser tab edits (:mod:`app.viewer.app`
+says why it is shared). Edits are short and thread-safe: each replaces the frozen
 :class:`~ff3d.scene.Scene` under a lock, pushes the previous one on the undo stack and
 bumps a generation counter. Nothing is planned in the caller's thread.
 
