@@ -9,13 +9,12 @@ from pathlib import Path
 
 import viser
 
+from app.defaults import DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
 from app.viewer.app import ViewerApp
 from app.viewer.session import Session
 from ff3d.data import scene_file
 from ff3d.errors import SceneError
 from ff3d.scene import Scene, load_scene
-
-DEFAULT_SCENE = "case1_ceiling"
 
 
 def resolve_scene(scene: str | Path | None) -> Scene:
@@ -48,10 +47,14 @@ class AppHandle:
 
 
 def start_app(
-    scene: str | None = None, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False
+    scene: str | None = None,
+    host: str = DEFAULT_HOST,
+    port: int = DEFAULT_APP_PORT,
+    *,
+    verbose: bool = False,
 ) -> AppHandle:
     """Serve the app (non-blocking) with ``scene`` (a name in ``scenes/`` or a file;
-    default ``case1_ceiling``) loaded; ``port=0`` picks a free port."""
+    default :data:`~app.defaults.DEFAULT_SCENE`) loaded; ``port=0`` picks a free port."""
     loaded = resolve_scene(scene)
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
     try:
@@ -63,7 +66,9 @@ def start_app(
     return AppHandle(server=server, session=session, app=app)
 
 
-def run_app(scene: str | None = None, host: str = "127.0.0.1", port: int = 8080) -> int:
+def run_app(
+    scene: str | None = None, host: str = DEFAULT_HOST, port: int = DEFAULT_APP_PORT
+) -> int:
     """Serve the app until Ctrl-C; prints the URL."""
     handle = start_app(scene, host=host, port=port)
     print(
