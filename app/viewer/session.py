@@ -32,7 +32,7 @@ from typing import Any, Literal
 from ff3d.errors import report
 from ff3d.planner import plan, prepare
 from ff3d.scene import Scene, scene_from_dict, scene_to_dict
-from ff3d.trajectory import PreparedPlan, Trajectory, Verification
+from ff3d.trajectory import PreparedPlan, Trajectory
 from ff3d.verify import verify
 
 log = logging.getLogger(__name__)
@@ -91,10 +91,6 @@ class PlanResult:
     plan_time_s: float = 0.0
     edited_at: float = 0.0
 
-    @property
-    def verification(self) -> Verification | None:
-        return None if self.traj is None else self.traj.verification
-
 
 def min_waypoints_message(scene: Scene) -> str | None:
     """Why a scene's path cannot be planned yet (fewer than two waypoints), or None."""
@@ -135,8 +131,6 @@ class Session:
         self._scene_listeners: list[SceneListener] = []
         self.compare_enabled = compare
         self.verify_enabled = verify
-        self.discarded = 0  # stale plans dropped (superseded while planning)
-        self.last_label = "open"
         self._threads = [
             threading.Thread(target=self._plan_loop, name="ff3d-planner", daemon=True),
             threading.Thread(target=self._check_loop, name="ff3d-checker", daemon=True),
@@ -202,8 +196,8 @@ class Session:
 
         Args:
             change: the current scene to the new one; it may raise
-                :class:`~ff3d.scene.SceneError` (then nothing changes).
-            label: what the edit was, for the undo button.
+                :class:`~ff3d.errors.InputError` (then nothing changes).
+            label: what the edit was (kept with its undo step, logged at debug level).
             coalesce: consecutive edits with the same key (one drag, one slider being
                 moved) make a single undo step.
             validate: check the new scene as strictly as a scene file.
@@ -263,7 +257,7 @@ class Session:
         self._edited_at[self._generation] = time.perf_counter()
         for g in [g for g in self._edited_at if g < self._generation - 64]:
             del self._edited_at[g]
-        self.last_label = label
+        log.debug("generation %d: %s", self._generation, label)
         self._cond.notify_all()
         return self._generation
 
@@ -338,8 +332,7 @@ class Session:
                 if self._closed:
                     return
                 if gen != self._generation:
-                    self.discarded += 1  # superseded while planning: never drawn
-                    continue
+                    continue  # superseded while planning: never drawn
                 self._latest = result
                 if result.traj is not None:
                     self._check_box = result
