@@ -91,7 +91,7 @@ EXAMPLE_ERROR: dict[str, Any] = {
     "detail": [
         {
             "loc": ["body", "parameters", "planner", "dt_s"],
-            "msg": "must be > 0, got -0.1",
+            "msg": "must be > 0 s, got -0.1 s",
             "type": "invalid_scene",
         }
     ]

@@ -284,13 +284,16 @@ class Actions:
             self.notify("Nothing to redo.", client)
 
     # -- parameters --------------------------------------------------------------------
-    def set_param(self, p: Param, value: Any, link: str | None = None) -> int:
-        """Parameter ``p`` (of protected link ``link`` for a field's) set to ``value`` (SI),
-        checked by its row of the table; consecutive edits of one parameter (a slider
-        being moved) are one undo step."""
+    def set_param(
+        self, p: Param, value: Any, link: str | None = None, *, display: bool = False
+    ) -> int:
+        """Parameter ``p`` (of protected link ``link`` for a field's) set to ``value`` (SI,
+        or the row's display unit with ``display``, as its input shows it), checked by its
+        row of the table; consecutive edits of one parameter (a slider being moved) are
+        one undo step."""
         what = p.label if link is None else f"{link} {p.label}"
         return self._edit(
-            lambda s: with_value(s, p, value, link),
+            lambda s: with_value(s, p, value, link, display=display),
             f"set {what}",
             coalesce=("param", p.path, link),
             validate=True,

@@ -56,7 +56,7 @@ def validate_scene(scene: Scene) -> None:
     links) by writing it as a document and reading it back.
 
     Raises:
-        SceneError: naming the bad field, e.g. ``planner.dt: must be > 0, got -1``.
+        SceneError: naming the bad field, e.g. ``planner.dt_s: must be > 0 s, got -1 s``.
     """
     scene_from_dict(scene_to_dict(scene), source=scene.source, base_dir=scene.base_dir)
 

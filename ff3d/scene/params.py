@@ -104,9 +104,21 @@ class Param:
     def from_display(self, value: float) -> float:
         return value / self.display_scale
 
-    def check(self, value: Any, where: str | None = None, source: str | None = None) -> Any:
-        """``value`` as this parameter's type, or a :class:`SceneError` naming ``where``
-        (default: the path) and what is wrong."""
+    def check(
+        self,
+        value: Any,
+        where: str | None = None,
+        source: str | None = None,
+        *,
+        display: bool = False,
+    ) -> Any:
+        """``value`` as this parameter's type in SI, or a :class:`SceneError` naming
+        ``where`` (default: the path) and what is wrong.
+
+        ``display=True`` takes a number in the display unit (what the app's input shows)
+        and words a refusal in it too (``must be > 0 mm/s, got -5 mm/s``); files and the
+        API give SI, and their errors say SI (``... m/s``).
+        """
         where = where or self.path
 
         def fail(msg: str) -> None:
@@ -122,15 +134,22 @@ class Param:
             return str(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail(f"expected a number, got {value!r}")
-        x = float(value)
+        shown = float(value)
+        x = self.from_display(shown) if display else shown
+        scale = self.display_scale if display else 1.0
+        unit = f" {self.shown_unit if display else self.unit}".rstrip()
+
+        def q(v: float) -> str:
+            return f"{v * scale:g}{unit}"
+
         if not math.isfinite(x):
             fail(f"must be finite, got {value!r}")
         if self.kind == "int" and x != int(x):
             fail(f"expected an integer, got {value!r}")
         if self.lo is not None and (x <= self.lo if self.lo_open else x < self.lo):
-            fail(f"must be {'>' if self.lo_open else '>='} {self.lo:g}, got {x:g}")
+            fail(f"must be {'>' if self.lo_open else '>='} {q(self.lo)}, got {q(x)}")
         if self.hi is not None and x > self.hi:
-            fail(f"must be <= {self.hi:g}, got {x:g}")
+            fail(f"must be <= {q(self.hi)}, got {q(x)}")
         return int(x) if self.kind == "int" else x
 
 
@@ -251,16 +270,19 @@ def get_value(scene: Scene, p: Param, field_name: str | None = None) -> Any:
     return getattr(_config(scene, p, field_name), p.key)
 
 
-def with_value(scene: Scene, p: Param, value: Any, field_name: str | None = None) -> Scene:
+def with_value(
+    scene: Scene, p: Param, value: Any, field_name: str | None = None, *, display: bool = False
+) -> Scene:
     """``scene`` with the parameter set to ``value`` (checked against its range; the
-    error names the field, e.g. ``fields[1].kp``)."""
+    error names the field, e.g. ``fields[1].kp``). ``display``: ``value`` is in the
+    row's display unit (see :meth:`Param.check`)."""
     if p.group == "fields":
         i = _field_index(scene, field_name)
-        v = p.check(value, f"fields[{i}].{p.key}", scene.source)
+        v = p.check(value, f"fields[{i}].{p.key}", scene.source, display=display)
         fields = list(scene.fields)
         fields[i] = dataclasses.replace(fields[i], **{p.key: v})
         return scene.replace(fields=tuple(fields))
-    v = p.check(value, p.path, scene.source)
+    v = p.check(value, p.path, scene.source, display=display)
     cfg = getattr(scene, p.group)
     return scene.replace(**{p.group: dataclasses.replace(cfg, **{p.key: v})})
 

@@ -295,3 +295,13 @@ def test_the_table_edits_scenes_and_names_the_field() -> None:
     with pytest.raises(SceneError, match="not a tunable parameter"):
         param("planner.speed")
     assert speed.to_display(0.03) == pytest.approx(30.0) and speed.shown_unit == "mm/s"
+    # the app's inputs give display units, and a refusal is worded in them; files give SI
+    assert with_value(scene, speed, 50.0, display=True).planner.speed_mps == pytest.approx(0.05)
+    with pytest.raises(SceneError) as e:
+        with_value(scene, speed, -5.0, display=True)
+    assert (
+        e.value.field == "planner.speed_mps" and e.value.message == "must be > 0 mm/s, got -5 mm/s"
+    )
+    with pytest.raises(SceneError) as e:
+        with_value(scene, speed, -0.005)
+    assert e.value.message == "must be > 0 m/s, got -0.005 m/s"

@@ -4,8 +4,9 @@ planner's and the stream's once, each protected link's field rows once per link.
 
 An input shows its row's value in the row's display unit (the spot speed in mm/s, the
 stream length in mm) with the unit in its label and the paper's equation in its hint;
-a change is applied in SI by :func:`~ff3d.scene.params.with_value` (which checks the
-row's range; a refused value is named by its field and the input goes back). Adding a
+a change is applied by :func:`~ff3d.scene.params.with_value` in the display unit (which
+checks the row's range; a refused value is named by its field, worded in the unit the
+input shows, and the input goes back). Adding a
 parameter to the app is adding a row to the table: nothing here names one.
 """
 
@@ -47,11 +48,10 @@ def shown(p: Param, value: Any) -> Any:
 
 
 def taken(p: Param, value: Any) -> Any:
-    """An input's value (display unit) as the scene takes it (SI)."""
-    if p.kind == "float":
-        return p.from_display(float(value))
-    if p.kind == "int":
-        return round(p.from_display(float(value)))
+    """An input's value as :meth:`~app.viewer.actions.Actions.set_param` takes it with
+    ``display=True`` (numbers stay in the display unit, so that a refusal says mm/s)."""
+    if p.kind in ("float", "int"):
+        return float(value)
     return bool(value) if p.kind == "bool" else str(value)
 
 
@@ -70,7 +70,9 @@ def add_input(gui: viser.GuiApi, actions: Actions, p: Param, value: Any, link: s
             label(p), initial, min=lo, max=hi, step=p.gui_step, hint=hint(p)
         )  # the widget's range; sync shows a scene value outside it as it is
     what = p.label if link is None else f"{link} {p.label}"
-    actions.wire.on_change(handle, what, lambda v: actions.set_param(p, taken(p, v), link))
+    actions.wire.on_change(
+        handle, what, lambda v: actions.set_param(p, taken(p, v), link, display=True)
+    )
     return handle
 
 

@@ -71,6 +71,9 @@ def test_a_parameter_change_replans(app: AppHandle) -> None:
     assert "planner.dt_s" in app.app.messages.markdown.content
     assert app.session.scene is before
     assert c.input("planner.dt_s").value == before.planner.dt_s  # the input is put back
+    c.input("planner.speed_mps").value = -5.0  # refused in the unit it was typed in
+    assert "must be > 0 mm/s, got -5 mm/s" in app.app.messages.markdown.content
+    assert app.session.scene is before
     # fields off: no force anywhere
     g = app.session.generation
     c.input("planner.fields").value = False
