@@ -24,7 +24,8 @@ import numba as nb
 import numpy as np
 
 from ff3d.data import scene_file
-from ff3d.geometry import min_focal_sum_nb
+from ff3d.field import field_force_nb, kernel_fields
+from ff3d.geometry import STACK_SIZE
 from ff3d.planner import plan, prepare
 from ff3d.scene import ObstacleSpec, Scene, load_scene
 
@@ -69,68 +70,45 @@ def bench_case(name: str, repeats: int) -> dict[str, Any]:
 
 
 @nb.njit(cache=True)
-def _field_loop_nb(
-    foci,
-    Ts_obs_world,
-    Ts_world_obs,
-    active,
-    root,
-    tri_offset,
-    tris,
-    node_box,
-    node_first,
-    node_count,
-    scratch,
-):  # pragma: no cover
-    """Every protected link's smallest-Cx query at every step, as the step loop runs them
-    (compiled, warm-started by the previous step's triangle)."""
+def _fields_nb(foci, fields, obstacles, dt):  # pragma: no cover - compiled
+    """Every protected link's field at every step with the step loop's own compiled
+    function (:func:`ff3d.field.field_force_nb`: the min-Cx query warm-started by the
+    last step's triangle, Cx, Er, the force), at the foci ``foci`` (T, F, 2, 3)."""
+    _, _, _, kf, kp, er, speed_mode, er_floor, v_max, _ = fields
     n_f = foci.shape[1]
-    hint_obs = np.full(n_f, -1, dtype=np.int64)
-    hint_tri = np.full(n_f, -1, dtype=np.int64)
-    pt = np.empty(3)
+    hints = np.full((n_f, 2), -1, dtype=np.int64)
+    prev_p1 = np.zeros((n_f, 3))
+    stack = np.empty(STACK_SIZE + obstacles[0].shape[0], dtype=np.int64)
+    point = np.empty(3)
+    force = np.empty(3)
     total = 0.0
     for k in range(foci.shape[0]):
         for f in range(n_f):
-            val, o, t = min_focal_sum_nb(
-                foci[k, f, 0],
-                foci[k, f, 1],
-                Ts_obs_world,
-                Ts_world_obs,
-                active,
-                root,
-                tri_offset,
-                tris,
-                node_box,
-                node_first,
-                node_count,
-                hint_obs[f],
-                hint_tri[f],
-                scratch,
-                pt,
-            )
-            hint_obs[f] = o
-            hint_tri[f] = t
-            total += val
+            P1 = foci[k, f, 0]
+            law = (kf[f], kp[f], er[f], speed_mode[f], er_floor[f], v_max[f])
+            cx, _, _, _ = field_force_nb(
+                P1, foci[k, f, 1], law, prev_p1, k > 0, dt, True, obstacles, hints, f, stack,
+                point, force,
+            )  # fmt: skip
+            prev_p1[f] = P1
+            total += cx + force[0]
     return total
 
 
-def _field_loop(foci, args, scratch):
-    return _field_loop_nb(foci, *args, scratch)  # type: ignore[call-arg]
-
-
 def field_vs_fcl(traj, prep, repeats: int) -> tuple[float, float]:
-    """Per-step time of the field evaluation (the smallest-Cx query of every protected link,
-    as the step loop does it) against an exact FCL distance query of the same links (their
+    """Per-step time of the field evaluation (every protected link's min-Cx query, Cx, Er
+    and force, with the step loop's compiled function) against an exact FCL distance query of the same links (their
     collision geometry; the stream as a capsule) against the same scene at the same
     configurations. Returns seconds per step for each."""
     import fcl
 
-    obs = prep.geometry.obstacles
-    args = obs.kernel_args()
+    obstacle_args = prep.geometry.obstacles.kernel_args()
+    field_args = kernel_fields(prep.scene.fields, prep.field_link)
     foci = np.ascontiguousarray(traj.foci)
+    dt = prep.scene.planner.dt_s
 
     def fields() -> None:
-        _field_loop(foci, args, obs.scratch())
+        _fields_nb(foci, field_args, obstacle_args, dt)
 
     # FCL: the protected links' own collision shapes
     robot = prep.robot

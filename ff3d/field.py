@@ -15,19 +15,31 @@ D_max, continuous and monotone (docs/method-decisions.md):
     |F| = Kf (s(x) - s(1)) / (s(0) - s(1))   for 0 <= x < 1.
 
 Direction (eq. 8): from the obstacle point towards P1, pushing the link away.
+
+The step loop evaluates every protected link with :func:`field_force_nb`, over the
+per-field arrays of :func:`kernel_fields`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ff3d.geometry import ObstacleSet
+from ff3d.geometry import min_focal_sum_nb
+from ff3d.stream import TRANSFER
 from ff3d.transforms import FloatArray
+
+if TYPE_CHECKING:
+    from ff3d.scene import FieldConfig
+
+#: The link index of the stream's field in :func:`kernel_fields` (the robot's links are 0..).
+STREAM_LINK = -1
 
 _S0 = 1.0 / (1.0 + math.exp(-5.0))  # s(0): the raw sigmoid at D_min, 0.9933
 _S1 = 1.0 / (1.0 + math.exp(5.0))  # s(1): at D_max, 0.0067
@@ -98,30 +110,87 @@ def ellipsoid(P1: ArrayLike, P2: ArrayLike, K: float) -> Ellipsoid:
     )
 
 
-@dataclass(frozen=True)
-class FieldHit:
-    """The field of one protected link at one instant."""
+def kernel_fields(fields: Sequence[FieldConfig], links: ArrayLike) -> tuple:
+    """The protected links for the compiled step loop and :func:`field_force_nb`, one
+    entry per field: ``(link (F,) int64 (the robot link's index, or STREAM_LINK), p1 (F,
+    3), p2 (F, 3) (the foci in the link's frame), kf, kp, er (F,), speed_mode (F,) bool
+    (Er scaled by the speed of P1, eq. 5), er_floor, v_max (F,), transfer (F,) int64
+    (:data:`ff3d.stream.TRANSFER`))``."""
+    n = len(fields)
 
-    cx: float  # smallest Cx over the obstacles (inf if none)
-    point: FloatArray  # where (world), (3,)
-    obstacle: int  # index in the obstacle set, -1 if none
-    force: FloatArray  # (3,) force vector (eq. 8)
+    def col(values: list, dtype: type = np.float64) -> np.ndarray:
+        return np.array(values, dtype=dtype).reshape(n)
+
+    return (
+        np.asarray(links, dtype=np.int64).reshape(n),
+        np.array([f.p1 for f in fields], dtype=np.float64).reshape(n, 3),
+        np.array([f.p2 for f in fields], dtype=np.float64).reshape(n, 3),
+        col([f.kf for f in fields]),
+        col([f.kp for f in fields]),
+        col([f.er for f in fields]),
+        col([f.er_mode == "speed" for f in fields], np.bool_),
+        col([f.er_floor for f in fields]),
+        col([f.v_max_mps for f in fields]),
+        col([TRANSFER[f.transfer] for f in fields], np.int64),
+    )
 
 
-def evaluate_field(
-    obstacles: ObstacleSet, P1: ArrayLike, P2: ArrayLike, kf: float, kp: float, er: float
-) -> FieldHit:
-    """Cx, its obstacle point and the force on one link (plain Python over the compiled query)."""
-    P1 = np.asarray(P1, dtype=np.float64)
-    P2 = np.asarray(P2, dtype=np.float64)
-    L = float(np.linalg.norm(P2 - P1))
-    val, point, o = obstacles.min_focal_sum(P1, P2)
+@nb.njit(cache=True)
+def _apply(T, p, out):  # pragma: no cover - compiled
+    for r in range(3):
+        out[r] = T[r, 0] * p[0] + T[r, 1] * p[1] + T[r, 2] * p[2] + T[r, 3]
+
+
+@nb.njit(cache=True, inline="always")
+def field_foci_nb(link, p1, p2, f, Ts, T_nozzle, spot, spot_margin, P1, P2):  # pragma: no cover
+    """The world foci of field ``f`` into ``P1``, ``P2`` (``link``, ``p1``, ``p2`` of
+    :func:`kernel_fields`): a robot link's from its pose in ``Ts`` (FK); the stream's
+    from the nozzle pose ``T_nozzle`` to ``spot_margin`` short of the spot."""
+    if link[f] == STREAM_LINK:
+        for a in range(3):
+            P1[a] = T_nozzle[a, 3]
+            P2[a] = spot[a] - spot_margin * T_nozzle[a, 2]
+    else:
+        _apply(Ts[link[f]], p1[f], P1)
+        _apply(Ts[link[f]], p2[f], P2)
+
+
+@nb.njit(cache=True, inline="always")
+def field_force_nb(
+    P1, P2, law, prev_P1, has_prev, dt, on, obstacles, hints, f, stack, point, force
+):  # pragma: no cover - compiled
+    """The field of one protected link with world foci P1, P2 and the force law ``law`` =
+    ``(kf, kp, er, speed_mode, er_floor, v_max)`` (row ``f`` of :func:`kernel_fields`).
+
+    The smallest-Cx obstacle point goes into ``point`` (:func:`ff3d.geometry.
+    min_focal_sum_nb` over ``obstacles`` with the int64 scratch ``stack``, warm-started
+    by ``hints[f]`` = the (obstacle, triangle) of the link's last query, then updated).
+    Er is fixed, or scaled by the speed of P1 since ``prev_P1[f]`` over ``dt`` (eq. 5;
+    speed 0 without ``has_prev``). The eq. 8 force (the corrected eq. 7's magnitude,
+    from the point towards P1) goes into ``force``, zero when ``on`` is False. Returns
+    ``(cx, er, obstacle, pushes)``: ``pushes`` when the force is not zero.
+    """
+    kf, kp, er, speed_mode, er_floor, v_max = law
+    L = math.sqrt((P2[0] - P1[0]) ** 2 + (P2[1] - P1[1]) ** 2 + (P2[2] - P1[2]) ** 2)
+    val, o, t = min_focal_sum_nb(P1, P2, obstacles, hints[f, 0], hints[f, 1], stack, point)
+    hints[f, 0] = o
+    hints[f, 1] = t
     cx = val / L
-    mag = float(force_magnitude(cx, kf, kp, er)) if o >= 0 else 0.0
-    force = np.zeros(3)
-    if mag > 0:
-        d = P1 - point
-        n = float(np.linalg.norm(d))
-        if n > 0:
-            force = d / n * mag
-    return FieldHit(cx=cx, point=point, obstacle=o, force=force)
+    if speed_mode:
+        v = 0.0
+        if has_prev:
+            dx, dy, dz = P1[0] - prev_P1[f, 0], P1[1] - prev_P1[f, 1], P1[2] - prev_P1[f, 2]
+            v = math.sqrt(dx**2 + dy**2 + dz**2) / dt
+        er = max(er_floor, min(1.0, v / v_max))
+    mag = 0.0
+    if on and o >= 0:
+        mag = force_magnitude_nb(cx, kf, kp, er)
+    force[0] = force[1] = force[2] = 0.0
+    pushes = False
+    if mag > 0.0:
+        dx, dy, dz = P1[0] - point[0], P1[1] - point[1], P1[2] - point[2]
+        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if dn > 0.0:
+            force[0], force[1], force[2] = mag * dx / dn, mag * dy / dn, mag * dz / dn
+            pushes = True
+    return cx, er, o, pushes

@@ -310,33 +310,89 @@ def _apply_inv(T_obs_world, p, out):  # pragma: no cover - compiled
         )
 
 
-@nb.njit(cache=True)
-def min_focal_sum_nb(
-    A,
-    B,
-    Ts_obs_world,
-    Ts_world_obs,
-    active,
-    root,
-    tri_offset,
-    tris,
-    node_box,
-    node_first,
-    node_count,
-    hint_obs,
-    hint_tri,
-    stack,
-    out_point,
-):  # pragma: no cover - compiled
+@nb.njit(cache=True, inline="always")
+def _walk_bvh(
+    la, lb, o, obstacles, best, best_obs, best_tri, stack, best_local, pt
+):  # pragma: no cover
+    """Branch and bound over obstacle ``o``'s BVH with the foci ``la``, ``lb`` in its
+    frame, nearer child first; improves ``(best, best_obs, best_tri)`` (the point, local,
+    into ``best_local``) and returns them."""
+    _, _, _, root, tri_offset, tris, node_box, node_first, node_count = obstacles
+    stack[0] = root[o]
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        c = node_count[node]
+        if c > 0:
+            s = node_first[node] + tri_offset[o]
+            for t in range(s, s + c):
+                val = triangle_min_bounded_nb(tris[t], la, lb, best, pt)
+                if val < best:
+                    best = val
+                    best_obs = o
+                    best_tri = t
+                    best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
+            continue
+        l_node = node_first[node]
+        bl = _box_bound(la, lb, node_box[l_node], best)
+        br = _box_bound(la, lb, node_box[l_node + 1], best)
+        # push the farther child first so that the nearer one is expanded first
+        if bl <= br:
+            if br < best:
+                stack[sp] = l_node + 1
+                sp += 1
+            if bl < best:
+                stack[sp] = l_node
+                sp += 1
+        else:
+            if bl < best:
+                stack[sp] = l_node
+                sp += 1
+            if br < best:
+                stack[sp] = l_node + 1
+                sp += 1
+    return best, best_obs, best_tri
+
+
+@nb.njit(cache=True, inline="always")
+def _obstacles_by_bound(A, B, obstacles, best, order, bounds, local):  # pragma: no cover
+    """The active obstacles whose root box may beat ``best``, nearest first by that bound
+    (insertion sort; a handful of obstacles): their indices into ``order``, bounds into
+    ``bounds``, the foci in each one's frame into ``local`` (n, 2, 3). Returns how many."""
+    Ts_obs_world, _, active, root, _, _, node_box, _, _ = obstacles
+    n_vis = 0
+    for o in range(Ts_obs_world.shape[0]):
+        if not active[o]:
+            continue
+        _apply_inv(Ts_obs_world[o], A, local[o, 0])
+        _apply_inv(Ts_obs_world[o], B, local[o, 1])
+        bnd = _box_bound(local[o, 0], local[o, 1], node_box[root[o]], best)
+        if bnd >= best:
+            continue
+        j = n_vis
+        while j > 0 and bounds[j - 1] > bnd:
+            order[j] = order[j - 1]
+            bounds[j] = bounds[j - 1]
+            j -= 1
+        order[j] = o
+        bounds[j] = bnd
+        n_vis += 1
+    return n_vis
+
+
+@nb.njit(cache=True, inline="always")
+def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # pragma: no cover
     """Exact min over every active obstacle of |p-A| + |p-B| (world foci A, B).
 
-    ``hint_obs``/``hint_tri`` (or -1) name a triangle evaluated first (the previous step's
-    best, say): its value starts the bound, so the walk prunes from the top; the result
-    does not depend on it. ``stack`` is int64 scratch of :data:`STACK_SIZE` + the number
-    of obstacles. Returns ``(value, obstacle, triangle)``, the minimising point (world)
-    into ``out_point``; ``triangle`` indexes the concatenated ``tris``. ``(inf, -1, -1)``
-    when there is no active obstacle.
+    ``obstacles`` is :meth:`ObstacleSet.kernel_args`. ``hint_obs``/``hint_tri`` (or -1)
+    name a triangle evaluated first (the previous step's best, say): its value starts the
+    bound, so the walk prunes from the top; the result does not depend on it. ``stack``
+    is int64 scratch of :data:`STACK_SIZE` + the number of obstacles. Returns ``(value,
+    obstacle, triangle)``, the minimising point (world) into ``out_point``; ``triangle``
+    indexes the concatenated ``tris``. ``(inf, -1, -1)`` when there is no active obstacle.
     """
+    Ts_obs_world, Ts_world_obs, active, _, tri_offset, tris, _, _, _ = obstacles
     n_obs = Ts_obs_world.shape[0]
     best = math.inf
     best_obs = -1
@@ -357,68 +413,17 @@ def min_focal_sum_nb(
         best = triangle_min_nb(tris[hint_tri], la, lb, best_local)
         best_obs = hint_obs
         best_tri = hint_tri
-    # obstacles nearest-first by the bound of their root box (insertion sort into the
-    # tail of the scratch; a handful of obstacles)
-    order = stack[STACK_SIZE:]
+    order = stack[STACK_SIZE:]  # the tail of the scratch; the head is the BVH stack
     bounds = np.empty(n_obs)
-    local = np.empty((n_obs, 2, 3))  # the foci in each obstacle's frame
-    n_vis = 0
-    for o in range(n_obs):
-        if not active[o]:
-            continue
-        _apply_inv(Ts_obs_world[o], A, local[o, 0])
-        _apply_inv(Ts_obs_world[o], B, local[o, 1])
-        bnd = _box_bound(local[o, 0], local[o, 1], node_box[root[o]], best)
-        if bnd >= best:
-            continue
-        j = n_vis
-        while j > 0 and bounds[j - 1] > bnd:
-            order[j] = order[j - 1]
-            bounds[j] = bounds[j - 1]
-            j -= 1
-        order[j] = o
-        bounds[j] = bnd
-        n_vis += 1
+    local = np.empty((n_obs, 2, 3))
+    n_vis = _obstacles_by_bound(A, B, obstacles, best, order, bounds, local)
     for oi in range(n_vis):
         o = order[oi]
         if bounds[oi] >= best:
             continue
-        la = local[o, 0]
-        lb = local[o, 1]
-        stack[0] = root[o]
-        sp = 1
-        while sp > 0:
-            sp -= 1
-            node = stack[sp]
-            c = node_count[node]
-            if c > 0:
-                s = node_first[node] + tri_offset[o]
-                for t in range(s, s + c):
-                    val = triangle_min_bounded_nb(tris[t], la, lb, best, pt)
-                    if val < best:
-                        best = val
-                        best_obs = o
-                        best_tri = t
-                        best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
-                continue
-            l_node = node_first[node]
-            bl = _box_bound(la, lb, node_box[l_node], best)
-            br = _box_bound(la, lb, node_box[l_node + 1], best)
-            # push the farther child first so that the nearer one is expanded first
-            if bl <= br:
-                if br < best:
-                    stack[sp] = l_node + 1
-                    sp += 1
-                if bl < best:
-                    stack[sp] = l_node
-                    sp += 1
-            else:
-                if bl < best:
-                    stack[sp] = l_node
-                    sp += 1
-                if br < best:
-                    stack[sp] = l_node + 1
-                    sp += 1
+        best, best_obs, best_tri = _walk_bvh(
+            local[o, 0], local[o, 1], o, obstacles, best, best_obs, best_tri, stack, best_local, pt
+        )
     if best_obs >= 0:
         T = Ts_world_obs[best_obs]
         for r in range(3):
@@ -518,7 +523,9 @@ class ObstacleSet:
         return _replace(self, active=np.asarray(active, dtype=np.bool_).reshape(len(self)).copy())
 
     def kernel_args(self) -> tuple:
-        """The arrays :func:`min_focal_sum_nb` takes after the foci."""
+        """The obstacles for the compiled queries (:func:`min_focal_sum_nb`):
+        ``(Ts_obs_world, Ts_world_obs, active, root, tri_offset, tris, node_box,
+        node_first, node_count)``."""
         return (
             self.Ts_obs_world,
             self.Ts_world_obs,
@@ -551,7 +558,7 @@ class ObstacleSet:
         A = np.ascontiguousarray(A, dtype=np.float64)
         B = np.ascontiguousarray(B, dtype=np.float64)
         pt = np.empty(3)
-        val, o, t = min_focal_sum_nb(A, B, *self.kernel_args(), -1, -1, self.scratch(), pt)  # type: ignore[call-arg]
+        val, o, t = min_focal_sum_nb(A, B, self.kernel_args(), -1, -1, self.scratch(), pt)
         face = int(self.bvhs[o].face_index[t - self.tri_offset[o]]) if o >= 0 else -1
         return float(val), pt, int(o), face
 

@@ -355,32 +355,10 @@ def _pose_status(T):  # pragma: no cover - compiled
     return IK_OK
 
 
-@nb.njit(cache=True)
-def ik_all_nb(
-    params,
-    signs,
-    offsets,
-    R_opw_flange,
-    T_base_world,
-    T_world_flange,
-    lower,
-    upper,
-    wrap_near,
-    has_prev,
-    out,
-    valid,
-    info,
-):  # pragma: no cover
-    """All solutions mapped into joint limits (wrapped near ``wrap_near``).
-
-    ``out`` (8, 6) receives the solutions, ``valid`` (8,) which are usable. ``info``:
-    [0] out-of-reach distance, [1] joint index that broke a limit, [2] its value.
-    Returns an IK status code.
-    """
-    status = _pose_status(T_world_flange)
-    if status != IK_OK:
-        return status
-    # T_base_flange, then the OPW flange orientation correction
+@nb.njit(cache=True, inline="always")
+def _opw_pose(T_base_world, R_opw_flange, T_world_flange, R, p):  # pragma: no cover
+    """The flange pose in the base frame, in OPW's flange orientation: ``R`` (3, 3) and
+    ``p`` (3,) of ``T_base_world @ T_world_flange @ R_opw_flange^T``."""
     Tb = np.empty((4, 4))
     for r in range(4):
         for c in range(4):
@@ -390,7 +368,6 @@ def ik_all_nb(
                 + T_base_world[r, 2] * T_world_flange[2, c]
                 + T_base_world[r, 3] * T_world_flange[3, c]
             )
-    R = np.empty((3, 3))
     for r in range(3):
         for c in range(3):
             R[r, c] = (
@@ -398,7 +375,24 @@ def ik_all_nb(
                 + Tb[r, 1] * R_opw_flange[c, 1]
                 + Tb[r, 2] * R_opw_flange[c, 2]
             )
-    p = Tb[:3, 3].copy()
+        p[r] = Tb[r, 3]
+
+
+@nb.njit(cache=True)
+def ik_all_nb(ik_args, T_world_flange, wrap_near, has_prev, out, valid, info):  # pragma: no cover
+    """All solutions mapped into joint limits (wrapped near ``wrap_near``).
+
+    ``ik_args`` is :meth:`IKSolver.kernel_args`. ``out`` (8, 6) receives the solutions,
+    ``valid`` (8,) which are usable. ``info``: [0] out-of-reach distance, [1] joint index
+    that broke a limit, [2] its value. Returns an IK status code.
+    """
+    params, signs, offsets, R_opw_flange, T_base_world, lower, upper, _ = ik_args
+    status = _pose_status(T_world_flange)
+    if status != IK_OK:
+        return status
+    R = np.empty((3, 3))
+    p = np.empty(3)
+    _opw_pose(T_base_world, R_opw_flange, T_world_flange, R, p)
     raw_prev = np.empty(6)
     for j in range(6):
         raw_prev[j] = wrap_near[j] * signs[j] - offsets[j]
@@ -446,39 +440,13 @@ def ik_all_nb(
 
 
 @nb.njit(cache=True)
-def ik_nearest_nb(
-    params,
-    signs,
-    offsets,
-    R_opw_flange,
-    T_base_world,
-    T_world_flange,
-    lower,
-    upper,
-    weights,
-    q_prev,
-    has_prev,
-    q_out,
-    info,
-):  # pragma: no cover
-    """The in-limit solution nearest to ``q_prev`` (weighted squared distance) into ``q_out``."""
+def ik_nearest_nb(ik_args, T_world_flange, q_prev, has_prev, q_out, info):  # pragma: no cover
+    """The in-limit solution nearest to ``q_prev`` (weighted squared distance, the weights
+    of ``ik_args``) into ``q_out``."""
+    weights = ik_args[7]
     sols = np.empty((8, 6))
     valid = np.empty(8, dtype=np.bool_)
-    status = ik_all_nb(
-        params,
-        signs,
-        offsets,
-        R_opw_flange,
-        T_base_world,
-        T_world_flange,
-        lower,
-        upper,
-        q_prev,
-        has_prev,
-        sols,
-        valid,
-        info,
-    )
+    status = ik_all_nb(ik_args, T_world_flange, q_prev, has_prev, sols, valid, info)
     if status != IK_OK and not (status == IK_SINGULAR and has_prev):
         return status
     best = -1
@@ -519,26 +487,23 @@ class IKSolver:
         self.weights = np.asarray(weights, dtype=np.float64)
         if self.weights.shape != (6,) or np.any(self.weights <= 0):
             raise ValueError(f"IK weights: expected 6 positive numbers, got {self.weights}")
-        self._p = self.params.as_array()
-        self._signs = np.array(self.params.signs)
-        self._offsets = np.array(self.params.offsets)
-        self._R_corr = np.array(self.params.R_opw_flange)
-        T = robot.T_world_base
-        self._T_base_world = np.linalg.inv(T)
+        self._kernel = (
+            self.params.as_array(),
+            np.array(self.params.signs),
+            np.array(self.params.offsets),
+            np.array(self.params.R_opw_flange),
+            np.linalg.inv(robot.T_world_base),
+            robot.lower,
+            robot.upper,
+            self.weights,
+        )
         self._info = np.zeros(3)
 
     def kernel_args(self) -> tuple:
-        """The arrays the compiled planner passes to :func:`ik_nearest_nb`."""
-        return (
-            self._p,
-            self._signs,
-            self._offsets,
-            self._R_corr,
-            self._T_base_world,
-            self.robot.lower,
-            self.robot.upper,
-            self.weights,
-        )
+        """The arm for the compiled IK (:func:`ik_all_nb`, :func:`ik_nearest_nb`):
+        ``(OPW parameters (7,), signs (6,), offsets (6,), R_opw_flange (3, 3),
+        T_base_world (4, 4), lower (6,), upper (6,), weights (6,))``."""
+        return self._kernel
 
     def _check(self, T: ArrayLike) -> FloatArray:
         T = np.ascontiguousarray(T, dtype=np.float64)
@@ -595,21 +560,7 @@ class IKSolver:
         near = np.zeros(6) if wrap_near is None else np.asarray(wrap_near, dtype=np.float64)
         sols = np.empty((8, 6))
         valid = np.empty(8, dtype=np.bool_)
-        status = ik_all_nb(
-            self._p,
-            self._signs,
-            self._offsets,
-            self._R_corr,
-            self._T_base_world,
-            T,
-            self.robot.lower,
-            self.robot.upper,
-            near,
-            wrap_near is not None,
-            sols,
-            valid,
-            self._info,
-        )
+        status = ik_all_nb(self._kernel, T, near, wrap_near is not None, sols, valid, self._info)
         if status not in (IK_OK,) and not (status == IK_SINGULAR and np.any(valid)):
             self._raise(status, T, self._info)
         out = sols[valid]
@@ -636,21 +587,7 @@ class IKSolver:
         if prev.shape != (6,) or not np.all(np.isfinite(prev)):
             raise ValueError(f"q_prev: expected 6 finite joint angles, got {prev}")
         q = np.empty(6)
-        status = ik_nearest_nb(
-            self._p,
-            self._signs,
-            self._offsets,
-            self._R_corr,
-            self._T_base_world,
-            T,
-            self.robot.lower,
-            self.robot.upper,
-            self.weights,
-            prev,
-            has_prev,
-            q,
-            self._info,
-        )
+        status = ik_nearest_nb(self._kernel, T, prev, has_prev, q, self._info)
         if status != IK_OK:
             self._raise(status, T, self._info)
         return q

@@ -98,14 +98,14 @@ class Robot:
             raise ValueError(f"base pose: expected a finite rigid 4x4 transform, got {T.tolist()}")
         return dataclasses.replace(self, T_world_base=T)
 
-    def within_limits(self, q: ArrayLike, tol: float = 1e-9) -> bool:
-        """True if the configuration ``(n_joints,)`` is within the joint limits."""
-        q = np.asarray(q, dtype=np.float64)
-        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
-
     def random_configurations(self, n: int, rng: np.random.Generator) -> FloatArray:
         """``(n, n_joints)`` configurations uniform within the limits."""
         return rng.uniform(self.lower, self.upper, size=(n, self.n_joints))
+
+    def kernel_args(self) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+        """The chain for the compiled FK (:func:`fk_chain_nb`): ``(T_world_base,
+        Ts_parent_joint, axes, joint_of_link)``."""
+        return (self.T_world_base, self.Ts_parent_joint, self.axes, self.joint_of_link)
 
     def fk(self, q: ArrayLike) -> FloatArray:
         """Forward kinematics.
@@ -121,20 +121,12 @@ class Robot:
             raise ValueError(f"q: expected shape (..., {self.n_joints}), got {q.shape}")
         if q.ndim == 1:
             out = np.empty((self.n_links, 4, 4))
-            fk_chain_nb(
-                self.T_world_base, self.Ts_parent_joint, self.axes, self.joint_of_link, q, out
-            )
+            fk_chain_nb(self.kernel_args(), q, out)
             return out
         flat = np.ascontiguousarray(q.reshape(-1, self.n_joints))
         out = np.empty((flat.shape[0], self.n_links, 4, 4))
-        fk_batch_nb(
-            self.T_world_base, self.Ts_parent_joint, self.axes, self.joint_of_link, flat, out
-        )
+        fk_batch_nb(self.kernel_args(), flat, out)
         return out.reshape(*q.shape[:-1], self.n_links, 4, 4)
-
-    def fk_link(self, q: ArrayLike, link: str) -> FloatArray:
-        """The world pose ``(..., 4, 4)`` of one link."""
-        return self.fk(q)[..., self.link_index(link), :, :]
 
 
 def _revolute(axis: FloatArray, angle: float) -> FloatArray:
@@ -180,8 +172,10 @@ def _mul_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:  # pragma:
 
 
 @nb.njit(cache=True)
-def fk_chain_nb(T_world_base, Ts_parent_joint, axes, joint_of_link, q, out):  # pragma: no cover
-    """FK of one configuration into ``out`` (n_links, 4, 4)."""
+def fk_chain_nb(kin, q, out):  # pragma: no cover - compiled
+    """FK of one configuration into ``out`` (n_links, 4, 4); ``kin`` is
+    :meth:`Robot.kernel_args`."""
+    T_world_base, Ts_parent_joint, axes, joint_of_link = kin
     n = Ts_parent_joint.shape[0]
     T = T_world_base.copy()
     tmp = np.empty((4, 4))
@@ -210,10 +204,10 @@ def fk_chain_nb(T_world_base, Ts_parent_joint, axes, joint_of_link, q, out):  # 
 
 
 @nb.njit(cache=True)
-def fk_batch_nb(T_world_base, Ts_parent_joint, axes, joint_of_link, qs, out):  # pragma: no cover
+def fk_batch_nb(kin, qs, out):  # pragma: no cover - compiled
     """FK of ``(N, n_joints)`` configurations into ``out`` (N, n_links, 4, 4)."""
     for k in range(qs.shape[0]):
-        fk_chain_nb(T_world_base, Ts_parent_joint, axes, joint_of_link, qs[k], out[k])
+        fk_chain_nb(kin, qs[k], out[k])
 
 
 def _chain(urdf, tip: str) -> list:

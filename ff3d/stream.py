@@ -1,5 +1,5 @@
 """Stream-link dynamics: repulsive moments about the spot, the restoring spring and the
-orientation update (paper eqs 9-14 and 18, corrected as METHOD.md says).
+orientation update (paper eqs 9-14 and 18, corrected as docs/method-decisions.md says).
 
 Every protected link's force acts on the robot end of the stream (the nozzle) and turns
 the stream about the spot, the virtual spherical joint. With ``r = nozzle - spot``:
@@ -21,6 +21,9 @@ else ``M_sp`` (``moment_mode="switch"``); ``"sum"`` adds them always.
 Update (eq. 18 on SO(3)): ``R_next = exp(Km 0.5 M dt^2) dR_plan R``, where ``dR_plan`` is
 the planned orientation's own change over the step (identity on flat surfaces), so the
 dynamics act on the deviation from the plan and a curved path is tracked without lag.
+
+The step loop runs the compiled twins: :func:`add_repulsive_moment_nb` per link,
+:func:`select_moment_nb` and :func:`update_orientation_nb`.
 """
 
 from __future__ import annotations
@@ -32,10 +35,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ff3d import transforms as tf
-from ff3d.transforms import FloatArray
+from ff3d.transforms import FloatArray, so3_exp_nb, so3_log_nb
 
 TRANSFER = {"direct": 0, "perpendicular": 1, "none": 2}
 MOMENT_MODE = {"switch": 0, "sum": 1}
+_PERPENDICULAR = TRANSFER["perpendicular"]
+_NONE = TRANSFER["none"]
+_SUM = MOMENT_MODE["sum"]
 BRANCH_SPRING = 0
 BRANCH_REPULSIVE = 1
 BRANCH_SUM = 2
@@ -87,19 +93,13 @@ def update_orientation(
 
 
 @nb.njit(cache=True)
-def cross_nb(a, b, out):  # pragma: no cover - compiled
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
-@nb.njit(cache=True)
 def transferred_force_nb(F, transfer, P1, P2, out):  # pragma: no cover - compiled
-    if transfer == 2:
+    """:func:`transferred_force` with ``transfer`` a :data:`TRANSFER` code, into ``out``."""
+    if transfer == _NONE:
         out[0] = out[1] = out[2] = 0.0
         return
     out[0], out[1], out[2] = F[0], F[1], F[2]
-    if transfer == 1:
+    if transfer == _PERPENDICULAR:
         ux, uy, uz = P2[0] - P1[0], P2[1] - P1[1], P2[2] - P1[2]
         n = math.sqrt(ux * ux + uy * uy + uz * uz)
         ux, uy, uz = ux / n, uy / n, uz / n
@@ -107,3 +107,45 @@ def transferred_force_nb(F, transfer, P1, P2, out):  # pragma: no cover - compil
         out[0] -= d * ux
         out[1] -= d * uy
         out[2] -= d * uz
+
+
+@nb.njit(cache=True, inline="always")
+def add_repulsive_moment_nb(F, transfer, P1, P2, nozzle, spot, M):  # pragma: no cover
+    """Eqs 9-12 for one link's force ``F`` (its foci P1, P2; ``transfer`` a
+    :data:`TRANSFER` code): adds ``(nozzle - spot) x F'`` to ``M``. Returns whether the
+    force turns the stream (False for ``"none"``, and ``M`` is left alone)."""
+    if transfer == _NONE:
+        return False
+    Ft = np.empty(3)
+    transferred_force_nb(F, transfer, P1, P2, Ft)
+    rx, ry, rz = nozzle[0] - spot[0], nozzle[1] - spot[1], nozzle[2] - spot[2]
+    M[0] += ry * Ft[2] - rz * Ft[1]
+    M[1] += rz * Ft[0] - rx * Ft[2]
+    M[2] += rx * Ft[1] - ry * Ft[0]
+    return True
+
+
+@nb.njit(cache=True, inline="always")
+def select_moment_nb(M_rep, any_force, R_planned, R, ksp, mode, M):  # pragma: no cover
+    """Eq. 14 with the corrected spring (eq. 13, ``Ksp log(R_planned R^T)``): the moment
+    that acts into ``M``; returns its branch. ``mode`` is a :data:`MOMENT_MODE` code."""
+    lg = so3_log_nb(R_planned @ R.T)
+    if mode == _SUM:
+        for a in range(3):
+            M[a] = M_rep[a] + ksp * lg[a]
+        return BRANCH_SUM
+    if any_force:
+        M[:] = M_rep
+        return BRANCH_REPULSIVE
+    for a in range(3):
+        M[a] = ksp * lg[a]
+    return BRANCH_SPRING
+
+
+@nb.njit(cache=True, inline="always")
+def update_orientation_nb(R, M, km, dt, dR_plan):  # pragma: no cover - compiled
+    """:func:`update_orientation` (eq. 18 on SO(3)): ``exp(Km 0.5 M dt^2) dR_plan R``."""
+    w = np.empty(3)
+    for a in range(3):
+        w[a] = km * 0.5 * M[a] * dt * dt
+    return so3_exp_nb(w) @ (dR_plan @ R)

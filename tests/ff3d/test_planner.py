@@ -12,8 +12,9 @@ import pytest
 from ff3d import transforms as tf
 from ff3d.data import scene_file
 from ff3d.errors import SceneError
-from ff3d.planner import BRANCH_REPULSIVE, BRANCH_SPRING, plan, plan_reference, prepare
+from ff3d.planner import plan, plan_reference, prepare
 from ff3d.scene import Scene, load_scene, scene_from_dict
+from ff3d.stream import BRANCH_REPULSIVE, BRANCH_SPRING
 
 CASES = ["case1_ceiling", "case2_wall", "case3_ventilator"]
 V, DT = 0.03, 0.1
@@ -29,7 +30,7 @@ def _ceiling_scene(extra_obstacles=(), waypoints=None, **planner) -> Scene:
         {
             "name": "flat",
             "robot": {"base": {"xyz": [0.0, -0.1, 1.95]}, "home": [0, 0, 1.5708, 0, -1.5708, 0]},
-            "stream": {"length": 0.3},
+            "stream": {"length_m": 0.3},
             "planner": planner,
             "obstacles": [
                 {

@@ -1,4 +1,5 @@
-"""Stream dynamics: the moment's sign, the spring, and the SO(3) update (eqs 9-14, 18)."""
+"""Stream dynamics: the moment's sign, the spring, and the SO(3) update (eqs 9-14, 18);
+the compiled twins the step loop runs."""
 
 from __future__ import annotations
 
@@ -10,11 +11,16 @@ from ff3d.stream import (
     BRANCH_REPULSIVE,
     BRANCH_SPRING,
     BRANCH_SUM,
+    MOMENT_MODE,
+    TRANSFER,
+    add_repulsive_moment_nb,
     repulsive_moment,
     select_moment,
+    select_moment_nb,
     spring_moment,
     transferred_force,
     update_orientation,
+    update_orientation_nb,
 )
 
 KM, DT, KSP = 2.0, 0.1, 2.0  # paper section 4
@@ -93,3 +99,32 @@ def test_update_has_no_euler_singularity_at_a_horizontal_stream() -> None:
         np.testing.assert_allclose(
             tf.so3_log(R_next @ R.T), KM * 0.5 * np.array(M) * DT * DT, atol=1e-12
         )
+
+
+def test_compiled_twins_equal_the_plain_functions(rng: np.random.Generator) -> None:
+    for _ in range(50):
+        R_plan = tf.so3_exp(rng.normal(size=3))
+        R = tf.so3_exp(rng.normal(size=3) * 0.2) @ R_plan
+        M_rep = rng.normal(size=3)
+        M_sp = spring_moment(R_plan, R, KSP)
+        for mode in ("switch", "sum"):
+            for any_force in (False, True):
+                M = np.empty(3)
+                branch = select_moment_nb(M_rep, any_force, R_plan, R, KSP, MOMENT_MODE[mode], M)
+                M_ref, b_ref = select_moment(M_rep, M_sp, any_force, mode)
+                assert branch == b_ref
+                np.testing.assert_allclose(M, M_ref, atol=1e-12)
+        dR = tf.so3_exp(rng.normal(size=3) * 0.01)
+        np.testing.assert_allclose(
+            update_orientation_nb(R, M_rep, KM, DT, dR),
+            update_orientation(R, M_rep, KM, DT, dR),
+            atol=1e-12,
+        )
+        spot, nozzle = rng.normal(size=3), rng.normal(size=3)
+        P1, P2, F = nozzle, nozzle + rng.normal(size=3), rng.normal(size=3)
+        for name, code in TRANSFER.items():
+            M = np.full(3, 0.5)
+            turns = add_repulsive_moment_nb(F, code, P1, P2, nozzle, spot, M)
+            assert turns == (name != "none")
+            extra = repulsive_moment(nozzle, spot, [transferred_force(F, name, P1, P2)])
+            np.testing.assert_allclose(M, 0.5 + extra, atol=1e-12)
