@@ -1,4 +1,4 @@
-"""FK and IK speed (issue 2): ``python benchmarks/bench_kinematics.py``.
+"""FK and IK speed: ``python benchmarks/bench_kinematics.py``.
 
 Medians over repeated runs of 1,000 random in-limit configurations of the Denso
 VS-6556: FK one configuration at a time and batched, IK (nearest solution) per call.
@@ -6,7 +6,7 @@ VS-6556: FK one configuration at a time and batched, IK (nearest solution) per c
 
 from __future__ import annotations
 
-from app.bench import bench_kinematics
+from app.bench.engine import bench_kinematics
 
 
 def main() -> None:

@@ -1,4 +1,4 @@
-"""Planner speed per paper case (issue 3): ``python benchmarks/bench_planner.py``.
+"""Planner speed per paper case: ``python benchmarks/bench_planner.py``.
 
 Steps, whole-plan time, time per step, and the exact check's time, medians of 9 runs,
 beside the paper's 41 ms per step (MATLAB 7.1, Pentium 4 2.8 GHz).
@@ -6,7 +6,7 @@ beside the paper's 41 ms per step (MATLAB 7.1, Pentium 4 2.8 GHz).
 
 from __future__ import annotations
 
-from app.bench import CASES, PAPER_STEP_MS, bench_case
+from app.bench.engine import CASES, PAPER_STEP_MS, bench_case
 
 
 def main() -> None:

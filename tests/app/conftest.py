@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import viser
 
-from app.measure import send_gizmo
+from app.bench.driver import send_gizmo
 from app.viewer import AppHandle, start_app
 from ff3d.data import list_scenes
 

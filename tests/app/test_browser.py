@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.measure import CHROMIUM, chromium
+from app.bench.chromium import CHROMIUM, chromium
 from app.viewer import AppHandle
 from ff3d import transforms as tf
 from tests.app.conftest import wait_until

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.measure import measure_continuous_drag, measure_drag
+from app.bench.viewer import measure_continuous_drag, measure_drag
 from app.viewer import AppHandle
 
 

@@ -1,105 +1,32 @@
-"""Measuring the app (for ``ff3d bench`` and ``benchmarks/``; no test asserts a time).
+"""The app's numbers for ``ff3d bench`` (no test asserts a time), measured in a process of
+its own (``python -m app.bench.viewer``) so that its memory is the app's alone.
 
 - **Drag to plan drawn**: an obstacle's gizmo moved through viser's own handler for a
-  browser's transform-controls message (as a browser's drag arrives), timed from just
-  before the message to the moment the re-planned trajectory's handles are updated
-  (``ViewerApp.drawn_at``); and on to the exact verification's result.
+  browser's transform-controls message (:func:`app.bench.driver.send_gizmo`), timed from
+  just before the message to the moment the re-planned trajectory's handles are updated
+  (``ViewerApp.drawn_at``); and on to the exact verification's result. Also as a
+  continuous drag at 20 Hz (newer edits supersede older ones).
 - **Bytes per second per client** during playback and **server memory** with three
-  clients: three tabs of a real headless Chromium (Debian's, driven by Playwright) on
-  the app, the websocket frames each receives counted through Playwright, and the
-  server process's resident memory read from ``/proc``.
-
-Gizmo messages go through viser-internal handlers (``SceneApi._handle_transform_
-controls_*``); ``viser<1.2`` is pinned in pyproject.
+  clients: three tabs of a real headless Chromium (:mod:`app.bench.chromium`) on the
+  app, the websocket frames each receives counted through Playwright, and the server
+  process's resident memory read from ``/proc``.
 """
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import statistics
-import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import viser
-from viser import _messages
-from viser.infra import ClientId
 
+from app.bench.chromium import CHROMIUM, chromium
+from app.bench.driver import send_gizmo
+from app.bench.engine import CASES
 from app.viewer import AppHandle, start_app
-
-CHROMIUM = Path("/usr/bin/chromium")
-#: Flags measured to work headless on this kind of machine (VISER-NOTES).
-CHROMIUM_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-]
-
-
-@contextlib.contextmanager
-def chromium() -> Iterator[Any]:
-    """A headless Debian Chromium (Playwright) context with a fresh, empty profile."""
-    from playwright.sync_api import sync_playwright
-
-    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(
-            profile, executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS,
-            viewport={"width": 1280, "height": 800},
-        )  # fmt: skip
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-
-
-#: the client id the injected gizmo messages carry (the handlers do not look it up)
-CLIENT = ClientId(0)
-
-
-def send_gizmo(
-    server: viser.ViserServer,
-    handle: viser.TransformControlsHandle,
-    phase: str,
-    position: Any = None,
-    wxyz: Any = None,
-) -> None:
-    """Deliver one transform-controls message (``start``, ``update`` or ``end``) for
-    ``handle`` into viser's handler on its event loop, as a browser's drag does; the
-    handle's pose is updated and its callbacks dispatched by viser itself."""
-    api = server.scene
-    name = handle.name
-    if phase == "start":
-        coro = api._handle_transform_controls_drag_start(
-            CLIENT, _messages.TransformControlsDragStartMessage(name=name)
-        )
-    elif phase == "update":
-        q = np.asarray(handle.wxyz if wxyz is None else wxyz, dtype=np.float64)
-        p = np.asarray(handle.position if position is None else position, dtype=np.float64)
-        coro = api._handle_transform_controls_updates(
-            CLIENT,
-            _messages.TransformControlsUpdateMessage(
-                name=name,
-                wxyz=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
-                position=(float(p[0]), float(p[1]), float(p[2])),
-            ),
-        )
-    elif phase == "end":
-        coro = api._handle_transform_controls_drag_end(
-            CLIENT, _messages.TransformControlsDragEndMessage(name=name)
-        )
-    else:
-        raise ValueError(f"phase must be start, update or end, not {phase!r}")
-    asyncio.run_coroutine_threadsafe(coro, server.get_event_loop()).result(timeout=10)  # type: ignore[arg-type]
 
 
 def rss_mib() -> float:
@@ -256,7 +183,7 @@ def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[st
 def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
     """The app's numbers for ``ff3d bench``: drag-to-plan latency on case 1 and, with
     Chromium, bytes per second per client and server memory with three clients."""
-    h = start_app("case1_ceiling", port=0)
+    h = start_app(CASES[0], port=0)
     try:
         h.app.wait_drawn()
         h.session.wait(what="verify")
@@ -269,22 +196,27 @@ def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
         h.stop()
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.bench.viewer [--quick] [--no-browser] [--json]``: the numbers as a
+    list, or as one JSON line (what ``ff3d bench`` reads)."""
     import argparse
     import json
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description="The app's speed: drag to plan, bytes per tab, memory."
+    )
     ap.add_argument("--quick", action="store_true", help="fewer samples, shorter playback")
     ap.add_argument("--no-browser", action="store_true", help="the drag latency only")
     ap.add_argument("--json", action="store_true", help="print the numbers as JSON")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     r = measure_app(quick=a.quick, browser=not a.no_browser)
     if a.json:
         print(json.dumps(r))
-        return
+        return 0
     for k, v in r.items():
         print(f"{k:28} {v:.1f}" if isinstance(v, float) else f"{k:28} {v}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
