@@ -300,73 +300,46 @@ def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def _apply_inv(T_obs_world, p, out):  # pragma: no cover - compiled
+def _transform_point(T, p, out):  # pragma: no cover - compiled
+    """``out = T p`` for a rigid (4, 4) ``T`` and a point ``p`` (3,)."""
     for r in range(3):
-        out[r] = (
-            T_obs_world[r, 0] * p[0]
-            + T_obs_world[r, 1] * p[1]
-            + T_obs_world[r, 2] * p[2]
-            + T_obs_world[r, 3]
-        )
+        out[r] = T[r, 0] * p[0] + T[r, 1] * p[1] + T[r, 2] * p[2] + T[r, 3]
 
 
 @nb.njit(cache=True, inline="always")
-def _walk_bvh(
-    la, lb, o, obstacles, best, best_obs, best_tri, stack, best_local, pt
-):  # pragma: no cover
-    """Branch and bound over obstacle ``o``'s BVH with the foci ``la``, ``lb`` in its
-    frame, nearer child first; improves ``(best, best_obs, best_tri)`` (the point, local,
-    into ``best_local``) and returns them."""
-    _, _, _, root, tri_offset, tris, node_box, node_first, node_count = obstacles
-    stack[0] = root[o]
-    sp = 1
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        c = node_count[node]
-        if c > 0:
-            s = node_first[node] + tri_offset[o]
-            for t in range(s, s + c):
-                val = triangle_min_bounded_nb(tris[t], la, lb, best, pt)
-                if val < best:
-                    best = val
-                    best_obs = o
-                    best_tri = t
-                    best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
-            continue
-        l_node = node_first[node]
-        bl = _box_bound(la, lb, node_box[l_node], best)
-        br = _box_bound(la, lb, node_box[l_node + 1], best)
-        # push the farther child first so that the nearer one is expanded first
-        if bl <= br:
-            if br < best:
-                stack[sp] = l_node + 1
-                sp += 1
-            if bl < best:
-                stack[sp] = l_node
-                sp += 1
-        else:
-            if bl < best:
-                stack[sp] = l_node
-                sp += 1
-            if br < best:
-                stack[sp] = l_node + 1
-                sp += 1
-    return best, best_obs, best_tri
+def _hinted_start(
+    A, B, Ts_obs_world, active, tri_offset, tris, hint_obs, hint_tri, best_local
+):  # pragma: no cover - compiled
+    """The hinted triangle's value (its point, local, into ``best_local``) as the starting
+    bound: ``(value, obstacle, triangle)``, ``(inf, -1, -1)`` without a valid hint."""
+    if (
+        hint_obs >= 0
+        and hint_obs < Ts_obs_world.shape[0]
+        and active[hint_obs]
+        and hint_tri >= tri_offset[hint_obs]
+        and hint_tri < tris.shape[0]
+    ):
+        la = np.empty(3)
+        lb = np.empty(3)
+        _transform_point(Ts_obs_world[hint_obs], A, la)
+        _transform_point(Ts_obs_world[hint_obs], B, lb)
+        return triangle_min_nb(tris[hint_tri], la, lb, best_local), hint_obs, hint_tri
+    return math.inf, -1, -1
 
 
 @nb.njit(cache=True, inline="always")
-def _obstacles_by_bound(A, B, obstacles, best, order, bounds, local):  # pragma: no cover
+def _obstacles_by_bound(
+    A, B, Ts_obs_world, active, root, node_box, best, order, bounds, local
+):  # pragma: no cover - compiled
     """The active obstacles whose root box may beat ``best``, nearest first by that bound
     (insertion sort; a handful of obstacles): their indices into ``order``, bounds into
     ``bounds``, the foci in each one's frame into ``local`` (n, 2, 3). Returns how many."""
-    Ts_obs_world, _, active, root, _, _, node_box, _, _ = obstacles
     n_vis = 0
     for o in range(Ts_obs_world.shape[0]):
         if not active[o]:
             continue
-        _apply_inv(Ts_obs_world[o], A, local[o, 0])
-        _apply_inv(Ts_obs_world[o], B, local[o, 1])
+        _transform_point(Ts_obs_world[o], A, local[o, 0])
+        _transform_point(Ts_obs_world[o], B, local[o, 1])
         bnd = _box_bound(local[o, 0], local[o, 1], node_box[root[o]], best)
         if bnd >= best:
             continue
@@ -391,48 +364,68 @@ def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # 
     is int64 scratch of :data:`STACK_SIZE` + the number of obstacles. Returns ``(value,
     obstacle, triangle)``, the minimising point (world) into ``out_point``; ``triangle``
     indexes the concatenated ``tris``. ``(inf, -1, -1)`` when there is no active obstacle.
+    Inlined where it is called (the step loop calls it for every field), and it passes
+    plain arrays to its own helpers: a tuple of arrays passed on costs a reference count
+    per array.
     """
-    Ts_obs_world, Ts_world_obs, active, _, tri_offset, tris, _, _, _ = obstacles
+    Ts_obs_world, Ts_world_obs, active, root, tri_offset, tris, node_box, node_first, node_count = (
+        obstacles
+    )
     n_obs = Ts_obs_world.shape[0]
-    best = math.inf
-    best_obs = -1
-    best_tri = -1
-    la = np.empty(3)
-    lb = np.empty(3)
     pt = np.empty(3)
     best_local = np.zeros(3)
-    if (
-        hint_obs >= 0
-        and hint_obs < n_obs
-        and active[hint_obs]
-        and hint_tri >= tri_offset[hint_obs]
-        and hint_tri < tris.shape[0]
-    ):
-        _apply_inv(Ts_obs_world[hint_obs], A, la)
-        _apply_inv(Ts_obs_world[hint_obs], B, lb)
-        best = triangle_min_nb(tris[hint_tri], la, lb, best_local)
-        best_obs = hint_obs
-        best_tri = hint_tri
+    best, best_obs, best_tri = _hinted_start(
+        A, B, Ts_obs_world, active, tri_offset, tris, hint_obs, hint_tri, best_local
+    )
     order = stack[STACK_SIZE:]  # the tail of the scratch; the head is the BVH stack
     bounds = np.empty(n_obs)
     local = np.empty((n_obs, 2, 3))
-    n_vis = _obstacles_by_bound(A, B, obstacles, best, order, bounds, local)
+    n_vis = _obstacles_by_bound(
+        A, B, Ts_obs_world, active, root, node_box, best, order, bounds, local
+    )
     for oi in range(n_vis):
         o = order[oi]
         if bounds[oi] >= best:
             continue
-        best, best_obs, best_tri = _walk_bvh(
-            local[o, 0], local[o, 1], o, obstacles, best, best_obs, best_tri, stack, best_local, pt
-        )
+        la = local[o, 0]
+        lb = local[o, 1]
+        # branch and bound down this obstacle's BVH, the nearer child first
+        stack[0] = root[o]
+        sp = 1
+        while sp > 0:
+            sp -= 1
+            node = stack[sp]
+            c = node_count[node]
+            if c > 0:
+                s = node_first[node] + tri_offset[o]
+                for t in range(s, s + c):
+                    val = triangle_min_bounded_nb(tris[t], la, lb, best, pt)
+                    if val < best:
+                        best = val
+                        best_obs = o
+                        best_tri = t
+                        best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
+                continue
+            l_node = node_first[node]
+            bl = _box_bound(la, lb, node_box[l_node], best)
+            br = _box_bound(la, lb, node_box[l_node + 1], best)
+            # push the farther child first so that the nearer one is expanded first
+            if bl <= br:
+                if br < best:
+                    stack[sp] = l_node + 1
+                    sp += 1
+                if bl < best:
+                    stack[sp] = l_node
+                    sp += 1
+            else:
+                if bl < best:
+                    stack[sp] = l_node
+                    sp += 1
+                if br < best:
+                    stack[sp] = l_node + 1
+                    sp += 1
     if best_obs >= 0:
-        T = Ts_world_obs[best_obs]
-        for r in range(3):
-            out_point[r] = (
-                T[r, 0] * best_local[0]
-                + T[r, 1] * best_local[1]
-                + T[r, 2] * best_local[2]
-                + T[r, 3]
-            )
+        _transform_point(Ts_world_obs[best_obs], best_local, out_point)
     else:
         out_point[0] = out_point[1] = out_point[2] = math.nan
     return best, best_obs, best_tri
