@@ -30,7 +30,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from app.defaults import DEFAULT_API_PORT, DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
 from ff3d.data import list_scenes, scene_file
@@ -158,36 +158,32 @@ def _check_scene_arg(arg: str) -> None:
     read_scene(arg)  # bad input exits 2 before a server starts
 
 
-def _result(value: Any) -> int:
-    return value if isinstance(value, int) and not isinstance(value, bool) else EXIT_OK
-
-
 def cmd_app(args: argparse.Namespace) -> int:
     from app.viewer import run_app
 
     _check_scene_arg(args.scene)
-    return _result(run_app(scene=args.scene, host=args.host, port=args.port))
+    return run_app(scene=args.scene, host=args.host, port=args.port)
 
 
 def cmd_api(args: argparse.Namespace) -> int:
     from app.api import run_api
 
-    return _result(run_api(host=args.host, port=args.port))
+    run_api(host=args.host, port=args.port)
+    return EXIT_OK
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     from app.serve import run_serve
 
     _check_scene_arg(args.scene)
-    return _result(
-        run_serve(host=args.host, api_port=args.api_port, app_port=args.app_port, scene=args.scene)
-    )
+    run_serve(host=args.host, api_port=args.api_port, app_port=args.app_port, scene=args.scene)
+    return EXIT_OK
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from app.bench import main as bench_main
 
-    return _result(bench_main(quick=args.quick, json_path=args.json))
+    return bench_main(quick=args.quick, json_path=args.json)
 
 
 # ---------------------------------------------------------------------------------------

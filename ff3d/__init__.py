@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from ff3d.robot import Robot, load_robot
     from ff3d.scene import PARAMS, Scene, load_scene, save_scene, scene_from_dict
     from ff3d.trajectory import IKFailure, PreparedPlan, Trajectory
-    from ff3d.verify import verify
+    from ff3d.verification import verify
 
 
 def _engine() -> dict[str, Any]:
@@ -52,7 +52,7 @@ def _engine() -> dict[str, Any]:
     from ff3d.robot import Robot, load_robot
     from ff3d.scene import PARAMS, Scene, load_scene, save_scene, scene_from_dict
     from ff3d.trajectory import IKFailure, PreparedPlan, Trajectory
-    from ff3d.verify import verify
+    from ff3d.verification import verify
 
     return {
         "IKFailure": IKFailure, "IKSolver": IKSolver, "PARAMS": PARAMS,
@@ -77,7 +77,7 @@ def __getattr__(name: str) -> Any:
     if name not in __all__ or name in _ERRORS:
         raise AttributeError(f"module 'ff3d' has no attribute {name!r}")
     names = _engine()
-    globals().update(names)  # the submodule ``ff3d.verify`` is shadowed by the function
+    globals().update(names)
     return names[name]
 
 

@@ -110,6 +110,4 @@ def scene_file(name: str) -> Path:
             return resolve_inside(folder, name + suffix, "scene")
         except NotFound:
             continue
-    raise NotFound(
-        f"scene {name!r}: no such scene in scenes/ (scenes: {', '.join(list_scenes())})"
-    )
+    raise NotFound(f"scene {name!r}: no such scene in scenes/ (scenes: {', '.join(list_scenes())})")

@@ -90,7 +90,7 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
     Args:
         scene: the problem (``scene.planner.fields`` False plans without force fields).
         prepared: reuse robot, geometry and path built by :func:`prepare`.
-        verify: also run the exact FCL check (:func:`ff3d.verify.verify`).
+        verify: also run the exact FCL check (:func:`ff3d.verification.verify`).
     """
     t0 = time.perf_counter()
     prep = prepared if prepared is not None and prepared.scene is scene else prepare(scene)
@@ -123,7 +123,7 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
         failure = _ik_failure(prep, done, error, float(s[done]))
     traj = _trajectory(prep, s, spots, R_plan, out, done, T, time.perf_counter() - t0, failure)
     if verify:
-        from ff3d.verify import verify as run_verify
+        from ff3d.verification import verify as run_verify
 
         traj.verification = run_verify(traj, prep)
     return traj

@@ -134,8 +134,8 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 
 def test_the_scan_sees_the_project() -> None:
-    assert {"ff3d.planner", "ff3d.verify", "app.cli", "tests.test_layering"} <= set(MODULES)
-    assert "ff3d.verify" in project_graph()["ff3d.planner"]
+    assert {"ff3d.planner", "ff3d.verification", "app.cli", "tests.test_layering"} <= set(MODULES)
+    assert "ff3d.verification" in project_graph()["ff3d.planner"]
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))

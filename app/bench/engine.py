@@ -41,7 +41,7 @@ def median_time(fn: Callable[[], Any], repeats: int) -> float:
 
 def bench_case(name: str, repeats: int) -> dict[str, Any]:
     """Steps, whole-plan time, time per step, exact-check time, and field vs FCL per step."""
-    from ff3d.verify import verify
+    from ff3d.verification import verify
 
     scene = load_scene(scene_file(name))
     prep = prepare(scene)

@@ -84,7 +84,7 @@ def force_data(traj: Trajectory) -> ChartData:
 def clearance_data(traj: Trajectory) -> ChartData | None:
     """Clearance in mm per step, or None before the verification has run."""
     v = traj.verification
-    c = getattr(v, "clearance", None)  # ff3d.verify.Verification.clearance, (T,) m
+    c = getattr(v, "clearance", None)  # ff3d.trajectory.Verification.clearance, (T,) m
     if c is None:
         return None
     c = np.asarray(c, dtype=np.float64).reshape(-1)

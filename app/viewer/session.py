@@ -12,7 +12,7 @@ Two worker threads do the work, each on the newest input only:
   the result unless a newer edit arrived meanwhile (a stale result is dropped, never
   drawn);
 - the **checker** then plans the same scene with the fields off (what the fields avoid)
-  and runs the exact verification (:func:`ff3d.verify.verify`), and publishes each as
+  and runs the exact verification (:func:`ff3d.verification.verify`), and publishes each as
   it finishes, again only while its generation is the newest.
 
 Listeners get ``(result, what)`` with ``what`` one of ``"plan"``, ``"compare"``,
@@ -33,7 +33,7 @@ from ff3d.errors import report
 from ff3d.planner import plan, prepare
 from ff3d.scene import Scene, scene_from_dict, scene_to_dict
 from ff3d.trajectory import PreparedPlan, Trajectory
-from ff3d.verify import verify
+from ff3d.verification import verify
 
 log = logging.getLogger(__name__)
 

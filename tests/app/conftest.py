@@ -2,7 +2,7 @@
 that drive it the way a browser does.
 
 Gizmo drags go through viser's own handler for the client's transform-controls messages
-(:func:`app.measure.send_gizmo`), so the handle's pose is updated and the registered
+(:func:`app.bench.driver.send_gizmo`), so the handle's pose is updated and the registered
 callbacks are dispatched exactly as for a browser. Clicks in the 3D view and uploads
 reach the app's callbacks as viser delivers a browser's (:func:`click`, :func:`upload`):
 they go through the app's wiring, messages and all.

@@ -356,7 +356,7 @@ def test_export_scene(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
 def _fake(monkeypatch: pytest.MonkeyPatch, module: str, attr: str) -> list[dict[str, Any]]:
     calls: list[dict[str, Any]] = []
     mod = types.ModuleType(module)
-    setattr(mod, attr, lambda **kw: calls.append(kw))
+    setattr(mod, attr, lambda **kw: calls.append(kw) or 0)
     monkeypatch.setitem(sys.modules, module, mod)
     return calls
 

@@ -66,7 +66,7 @@ def test_follow_surface_on_a_cylinder() -> None:
         [0.1, 0.25 * math.sin(a), 2 - 0.25 * math.cos(a)],
         [0.3, 0.25 * math.sin(b), 2 - 0.25 * math.cos(b)],
     ]
-    scene = _scene(wps, surface="duct", follow_surface=True, spacing=0.005)
+    scene = _scene(wps, surface="duct", follow_surface=True, spacing_m=0.005)
     path = build_path(scene.path, SceneGeometry(scene))
     rho = np.hypot(path.points[:, 1], path.points[:, 2] - 2.0)
     sagitta = 0.25 * (1 - math.cos(math.pi / 128))

@@ -23,7 +23,7 @@ from ff3d.planner import plan, prepare
 from ff3d.robot import CollisionShape
 from ff3d.scene import Scene, scene_from_dict
 from ff3d.trajectory import PreparedPlan, Trajectory, Verification
-from ff3d.verify import (
+from ff3d.verification import (
     STREAM_RADIUS_M,
     TOOL_RADIUS_M,
     _winding_numbers,
