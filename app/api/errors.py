@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -24,7 +25,7 @@ from pydantic import BaseModel, ConfigDict
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api.examples import EXAMPLE_ERROR
-from ff3d.errors import log_bug
+from ff3d.errors import Escapes, NotFound, log_bug
 
 log = logging.getLogger("ff3d.api")
 
@@ -144,6 +145,19 @@ class Cancelled(ApiError):
     status_code = 503
     error_type = "cancelled"
     what = "the plan was cancelled (the server is stopping)"
+
+
+def named_scene_file(name: str, loc: Sequence[str | int]) -> Path:
+    """The file of a scene name in ``scenes/``; an unknown name is a 404 and a name that
+    leaves the folder a 400, both at ``loc`` (decided by the engine error's kind)."""
+    from ff3d.data import scene_file
+
+    try:
+        return scene_file(name)
+    except NotFound as e:
+        raise NotFoundError(loc, str(e)) from None
+    except Escapes as e:
+        raise PathRefused(loc, str(e)) from None
 
 
 def error_responses(*kinds: type[ApiError]) -> dict[int | str, dict[str, Any]]:

@@ -19,17 +19,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from app.api.errors import (
-    ApiError,
-    InvalidScene,
-    LimitExceeded,
-    Loc,
-    NotFoundError,
-    PathRefused,
-)
+from app.api.errors import ApiError, InvalidScene, LimitExceeded, Loc, named_scene_file
 from app.api.overrides import Overridden, apply_overrides
 from app.api.settings import PlanLimits
-from ff3d.errors import Escapes, InputError, NotFound, PlanError, report
+from ff3d.errors import InputError, PlanError, report
 
 log = logging.getLogger("ff3d.api")
 
@@ -67,14 +60,9 @@ def read_named_scene(name: str) -> tuple[dict[str, Any], str, Path]:
     """
     import yaml
 
-    from ff3d.data import data_root, scene_file
+    from ff3d.data import data_root
 
-    try:
-        path = scene_file(name)
-    except NotFound as e:
-        raise NotFoundError(["body", "scene"], str(e)) from None
-    except Escapes as e:
-        raise PathRefused(["body", "scene"], str(e)) from None
+    path = named_scene_file(name, ["body", "scene"])
     label = path.relative_to(data_root()).as_posix()
     try:
         doc = _scene_doc_cached(str(path), path.stat().st_mtime_ns)

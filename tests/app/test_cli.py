@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import subprocess
@@ -15,6 +16,7 @@ import pytest
 import trimesh
 import yaml
 
+from app.api.pool import WARM_UP_SCENE
 from app.cli import main
 from ff3d.data import scene_file
 
@@ -27,36 +29,15 @@ def _script() -> list[str]:
 
 
 def _scene_doc(**extra: Any) -> dict[str, Any]:
-    """A small scene of its own (not one of scenes/, which are being redesigned): the arm
-    under a ceiling, a duct beside the start of the path (its field pushes the stream)."""
-    doc: dict[str, Any] = {
-        "format": "ff3d-scene/2",
-        "name": "cli_test",
-        "robot": {
-            "urdf": "denso_vs6556",
-            "base": {"xyz": [0.0, 0.0, 2.0]},
-            "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0],
-        },
-        "stream": {"length_m": 0.3, "spot_margin_m": 0.02},
-        "planner": {"speed_mps": 0.03, "dt_s": 0.1},
-        "obstacles": [
-            {
-                "name": "ceiling",
-                "box": {"size": [3.0, 3.0, 0.2]},
-                "pose": {"xyz": [0.3, 0.0, 3.07]},
-                "work_surface": True,
-            },
-            {
-                "name": "duct",
-                "cylinder": {"radius": 0.08, "length": 3.0},
-                "pose": {"xyz": [0.3, -0.30, 2.85], "rpy": [0.0, 1.5708, 0.0]},
-            },
-        ],
-        "path": {
-            "surface": "ceiling",
-            "waypoints": [[0.25, -0.2, 2.97], [0.25, 0.2, 2.97], [0.4, 0.2, 2.97]],
-        },
-    }
+    """The API's warm-up scene (the arm under a ceiling, a duct beside the path) with the
+    duct closer and a longer path, so that the duct's field pushes the stream."""
+    doc: dict[str, Any] = copy.deepcopy(WARM_UP_SCENE)
+    doc["name"] = "cli_test"
+    doc["stream"]["spot_margin_m"] = 0.02
+    duct = doc["obstacles"][1]
+    duct["cylinder"]["radius"] = 0.08
+    duct["pose"]["xyz"] = [0.3, -0.30, 2.85]
+    doc["path"]["waypoints"] = [[0.25, -0.2, 2.97], [0.25, 0.2, 2.97], [0.4, 0.2, 2.97]]
     doc.update(extra)
     return doc
 

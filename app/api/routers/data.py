@@ -11,7 +11,14 @@ from typing import Any
 from fastapi import APIRouter
 
 from app.api.deps import PoolDep, SettingsDep
-from app.api.errors import ApiError, InvalidScene, NotFoundError, PathRefused, error_responses
+from app.api.errors import (
+    ApiError,
+    InvalidScene,
+    NotFoundError,
+    PathRefused,
+    error_responses,
+    named_scene_file,
+)
 from app.api.examples import (
     EXAMPLE_HEALTH,
     EXAMPLE_ROBOTS,
@@ -141,16 +148,10 @@ def scene_document(name: str) -> dict[str, Any]:
     Raises:
         NotFoundError, PathRefused, InvalidScene: by the engine's error's type.
     """
-    from ff3d.data import scene_file
-    from ff3d.errors import Escapes, InputError, NotFound
+    from ff3d.errors import InputError
     from ff3d.scene import load_scene, scene_to_dict
 
-    try:
-        path = scene_file(name)
-    except NotFound as e:
-        raise NotFoundError(["path", "name"], str(e)) from None
-    except Escapes as e:
-        raise PathRefused(["path", "name"], str(e)) from None
+    path = named_scene_file(name, ["path", "name"])
     try:
         return scene_to_dict(load_scene(path))
     except InputError as e:
