@@ -387,6 +387,18 @@ def field_force_magnitude(traj: Trajectory) -> FloatArray:
     return np.where(np.asarray(traj.min_obstacle) < 0, 0.0, mag)
 
 
+def _outcome(s: Mapping[str, Any]) -> list[str]:
+    """What a plan's summary says of its outcome, for a figure title."""
+    parts = [f"nozzle max {s['nozzle_speed_max_mps'] * 1e3:.0f} mm/s"]
+    if s.get("min_clearance_m") is not None:
+        parts.append(f"min clearance {s['min_clearance_m'] * 1e3:.1f} mm")
+    if s.get("collisions") is not None:
+        parts.append(f"{len(s['collisions'])} collisions")
+    if not s["completed"]:
+        parts.append(f"STOPPED at step {s['steps']} (IK)")
+    return parts
+
+
 def _title(traj: Trajectory, compare: Trajectory | None) -> str:
     s = traj.summary()
     parts = [
@@ -394,26 +406,12 @@ def _title(traj: Trajectory, compare: Trajectory | None) -> str:
         f"sim {s['sim_time_s']:.1f} s",
         f"path {s['path_length_m']:.3f} m",
         f"compute {s['compute_time_s']:.2f} s",
-        f"nozzle max {s['nozzle_speed_max_mps'] * 1e3:.0f} mm/s",
+        *_outcome(s),
     ]
-    if s.get("min_clearance_m") is not None:
-        parts.append(f"min clearance {s['min_clearance_m'] * 1e3:.1f} mm")
-    if s.get("collisions") is not None:
-        parts.append(f"{len(s['collisions'])} collisions")
-    if not s["completed"]:
-        parts.append(f"STOPPED at step {s['steps']} (IK)")
     fields = "fields on" if traj.scene.planner.fields else "fields off"
     title = f"{traj.scene.name} ({fields}): " + ", ".join(parts)
     if compare is not None:
-        c = compare.summary()
-        more = [f"nozzle max {c['nozzle_speed_max_mps'] * 1e3:.0f} mm/s"]
-        if c.get("min_clearance_m") is not None:
-            more.append(f"min clearance {c['min_clearance_m'] * 1e3:.1f} mm")
-        if c.get("collisions") is not None:
-            more.append(f"{len(c['collisions'])} collisions")
-        if not c["completed"]:
-            more.append(f"STOPPED at step {c['steps']} (IK)")
-        title += "\ndashed: fields off: " + ", ".join(more)
+        title += "\ndashed: fields off: " + ", ".join(_outcome(compare.summary()))
     return title
 
 
