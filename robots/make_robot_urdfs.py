@@ -31,6 +31,9 @@ ROS package (``urdf/kr6r700sixx.urdf`` and STL meshes in ``meshes/``, referenced
 ``abb_irb4600_j6_offset/`` is the ABB with J6's axis moved 5 mm sideways off the wrist
 centre, an almost-OPW arm that must be recognised as not OPW.
 
+The data types and the URDF writer are those of ``robots/urdf_writer.py`` (shared with
+``make_denso_urdf.py``); this script describes the arms and meshes the fixture.
+
 Run ``python robots/make_robot_urdfs.py`` (from a checkout) to rewrite every file; the test
 suite checks that the committed files equal this script's output.
 """
@@ -38,77 +41,38 @@ suite checks that the committed files equal this script's output.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:  # loaded by file path (the tests), not run as a script
+    sys.path.append(str(HERE))
+
+from urdf_writer import (  # noqa: E402 - found through the path set just above
+    MM,
+    NX,
+    NZ,
+    PI,
+    X_CYL,
+    Y_CYL,
+    Arm,
+    Link,
+    Shape,
+    Style,
+    X,
+    Y,
+    Z,
+    fixed,
+    render_urdf,
+    rev,
+)
+
 FIXTURES = HERE.parent / "tests" / "data" / "robots"
-DEG = math.pi / 180.0
-PI = math.pi
-MM = 1e-3
-
-X_CYL = (0.0, PI / 2, 0.0)  # a URDF cylinder is along z: pitch it onto x
-Y_CYL = (PI / 2, 0.0, 0.0)  # roll it onto y
-
-
-@dataclass(frozen=True)
-class Shape:
-    """One primitive: ``kind`` is "cylinder" (size = radius, length) or "box" (size = x, y, z)."""
-
-    kind: str
-    size: tuple[float, ...]
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    material: str = "body"
-
-
-@dataclass(frozen=True)
-class Link:
-    name: str
-    mass: float = 0.0  # kg
-    shapes: tuple[Shape, ...] = ()
-
-
-@dataclass(frozen=True)
-class Joint:
-    """A revolute joint (``axis`` set) or a fixed one (``axis`` None)."""
-
-    name: str
-    parent: str
-    child: str
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    axis: tuple[float, float, float] | None = None
-    lower_deg: float = 0.0
-    upper_deg: float = 0.0
-    velocity_deg_s: float = 0.0
-    effort: float = 0.0  # N m, nominal
-
-
-@dataclass(frozen=True)
-class Arm:
-    """One robot: its links and joints in chain order, materials and the header comment."""
-
-    name: str
-    about: tuple[str, ...]
-    links: tuple[Link, ...]
-    joints: tuple[Joint, ...]
-    materials: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
-
-
-def _rev(name, parent, child, xyz, axis, lower, upper, velocity, effort, rpy=(0.0, 0.0, 0.0)):
-    return Joint(name, parent, child, xyz, rpy, axis, lower, upper, velocity, effort)
-
-
-def _fixed(name, parent, child, xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)):
-    return Joint(name, parent, child, xyz, rpy)
-
-
-X, Y, Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
-NX, NZ = (-1.0, 0.0, 0.0), (0.0, 0.0, -1.0)
+STYLE = Style("robots/make_robot_urdfs.py")
 
 
 # ---------------------------------------------------------------------------------------
@@ -174,13 +138,13 @@ def abb_irb4600(j6_lateral_offset: float = 0.0) -> Arm:
         Link("tool0"),
     )
     joints = (
-        _rev("joint_1", "base_link", "link_1", (0.0, 0.0, 0.0), Z, -180, 180, 175, 4500),
-        _rev("joint_2", "link_1", "link_2", (a1, 0.0, c1), Y, -90, 150, 175, 6000),
-        _rev("joint_3", "link_2", "link_3", (0.0, 0.0, c2), Y, -180, 75, 175, 3000),
-        _rev("joint_4", "link_3", "link_4", (0.0, 0.0, -a2), X, -400, 400, 250, 500),
-        _rev("joint_5", "link_4", "link_5", (c3, 0.0, 0.0), Y, -125, 120, 250, 500),
-        _rev("joint_6", "link_5", "link_6", (c4, j6_lateral_offset, 0.0), X, -400, 400, 360, 300),
-        _fixed("joint_6-tool0", "link_6", "tool0", rpy=(0.0, PI / 2, 0.0)),
+        rev("joint_1", "base_link", "link_1", (0.0, 0.0, 0.0), Z, -180, 180, 175, 4500),
+        rev("joint_2", "link_1", "link_2", (a1, 0.0, c1), Y, -90, 150, 175, 6000),
+        rev("joint_3", "link_2", "link_3", (0.0, 0.0, c2), Y, -180, 75, 175, 3000),
+        rev("joint_4", "link_3", "link_4", (0.0, 0.0, -a2), X, -400, 400, 250, 500),
+        rev("joint_5", "link_4", "link_5", (c3, 0.0, 0.0), Y, -125, 120, 250, 500),
+        rev("joint_6", "link_5", "link_6", (c4, j6_lateral_offset, 0.0), X, -400, 400, 360, 300),
+        fixed("joint_6-tool0", "link_6", "tool0", rpy=(0.0, PI / 2, 0.0)),
     )
     about = (
         "ABB IRB 4600-60/2.05 (60 kg, 2.05 m reach), authored from ABB's published data:",
@@ -207,7 +171,7 @@ def abb_irb4600(j6_lateral_offset: float = 0.0) -> Arm:
         about,
         links,
         joints,
-        {"body": (0.93, 0.93, 0.91, 1.0), "dark": (0.30, 0.31, 0.33, 1.0)},
+        {"body": "0.93 0.93 0.91 1", "dark": "0.3 0.31 0.33 1"},
     )
 
 
@@ -271,13 +235,13 @@ def kuka_kr6r700sixx() -> Arm:
         Link("tool0"),
     )
     joints = (
-        _rev("joint_a1", "base_link", "link_1", (0.0, 0.0, c1), NZ, -170, 170, 360, 150),
-        _rev("joint_a2", "link_1", "link_2", (a1, 0.0, 0.0), Y, -190, 45, 300, 150),
-        _rev("joint_a3", "link_2", "link_3", (c2, 0.0, 0.0), Y, -120, 156, 360, 70),
-        _rev("joint_a4", "link_3", "link_4", (0.0, 0.0, -a2), NX, -185, 185, 381, 25),
-        _rev("joint_a5", "link_4", "link_5", (c3, 0.0, 0.0), Y, -120, 120, 388, 25),
-        _rev("joint_a6", "link_5", "link_6", (c4, 0.0, 0.0), NX, -350, 350, 615, 15),
-        _fixed("joint_a6-tool0", "link_6", "tool0", rpy=(0.0, PI / 2, 0.0)),
+        rev("joint_a1", "base_link", "link_1", (0.0, 0.0, c1), NZ, -170, 170, 360, 150),
+        rev("joint_a2", "link_1", "link_2", (a1, 0.0, 0.0), Y, -190, 45, 300, 150),
+        rev("joint_a3", "link_2", "link_3", (c2, 0.0, 0.0), Y, -120, 156, 360, 70),
+        rev("joint_a4", "link_3", "link_4", (0.0, 0.0, -a2), NX, -185, 185, 381, 25),
+        rev("joint_a5", "link_4", "link_5", (c3, 0.0, 0.0), Y, -120, 120, 388, 25),
+        rev("joint_a6", "link_5", "link_6", (c4, 0.0, 0.0), NX, -350, 350, 615, 15),
+        fixed("joint_a6-tool0", "link_6", "tool0", rpy=(0.0, PI / 2, 0.0)),
     )
     about = (
         "KUKA KR 6 R700 sixx (KR AGILUS, 706.7 mm reach), authored from KUKA's data:",
@@ -296,7 +260,7 @@ def kuka_kr6r700sixx() -> Arm:
         about,
         links,
         joints,
-        {"body": (0.97, 0.45, 0.0, 1.0), "dark": (0.20, 0.20, 0.20, 1.0)},
+        {"body": "0.97 0.45 0 1", "dark": "0.2 0.2 0.2 1"},
     )
 
 
@@ -374,8 +338,8 @@ def ur10e() -> Arm:
         Link("tool0"),
     )
     joints = (
-        _fixed("base_link-base_link_inertia", "base_link", "base_link_inertia", rpy=(0, 0, PI)),
-        _rev(
+        fixed("base_link-base_link_inertia", "base_link", "base_link_inertia", rpy=(0, 0, PI)),
+        rev(
             "shoulder_pan_joint",
             "base_link_inertia",
             "shoulder_link",
@@ -386,7 +350,7 @@ def ur10e() -> Arm:
             120,
             330,
         ),
-        _rev(
+        rev(
             "shoulder_lift_joint",
             "shoulder_link",
             "upper_arm_link",
@@ -398,9 +362,9 @@ def ur10e() -> Arm:
             330,
             rpy=(PI / 2, 0.0, 0.0),
         ),
-        _rev("elbow_joint", "upper_arm_link", "forearm_link", (a2, 0, 0), Z, -360, 360, 180, 150),
-        _rev("wrist_1_joint", "forearm_link", "wrist_1_link", (a3, 0, d4), Z, -360, 360, 180, 56),
-        _rev(
+        rev("elbow_joint", "upper_arm_link", "forearm_link", (a2, 0, 0), Z, -360, 360, 180, 150),
+        rev("wrist_1_joint", "forearm_link", "wrist_1_link", (a3, 0, d4), Z, -360, 360, 180, 56),
+        rev(
             "wrist_2_joint",
             "wrist_1_link",
             "wrist_2_link",
@@ -412,7 +376,7 @@ def ur10e() -> Arm:
             56,
             rpy=(PI / 2, 0.0, 0.0),
         ),
-        _rev(
+        rev(
             "wrist_3_joint",
             "wrist_2_link",
             "wrist_3_link",
@@ -424,8 +388,8 @@ def ur10e() -> Arm:
             56,
             rpy=(-PI / 2, 0.0, 0.0),
         ),
-        _fixed("wrist_3-flange", "wrist_3_link", "flange", rpy=(0.0, -PI / 2, -PI / 2)),
-        _fixed("flange-tool0", "flange", "tool0", rpy=(PI / 2, 0.0, PI / 2)),
+        fixed("wrist_3-flange", "wrist_3_link", "flange", rpy=(0.0, -PI / 2, -PI / 2)),
+        fixed("flange-tool0", "flange", "tool0", rpy=(PI / 2, 0.0, PI / 2)),
     )
     about = (
         "Universal Robots UR10e (1300 mm reach), authored from UR's published data:",
@@ -445,105 +409,8 @@ def ur10e() -> Arm:
         about,
         links,
         joints,
-        {"body": (0.78, 0.80, 0.82, 1.0), "dark": (0.33, 0.52, 0.68, 1.0)},
+        {"body": "0.78 0.8 0.82 1", "dark": "0.33 0.52 0.68 1"},
     )
-
-
-# ---------------------------------------------------------------------------------------
-# rendering
-# ---------------------------------------------------------------------------------------
-
-
-def _f(x: float) -> str:
-    s = f"{x:.12f}".rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
-
-
-def _v(xs: tuple[float, ...]) -> str:
-    return " ".join(_f(x) for x in xs)
-
-
-def _inertia(shape: Shape, mass: float) -> tuple[float, float, float]:
-    """Principal moments (kg m^2) of a solid primitive, in its own frame."""
-    if shape.kind == "cylinder":
-        r, h = shape.size
-        ixx = mass * (3 * r * r + h * h) / 12
-        return ixx, ixx, mass * r * r / 2
-    x, y, z = shape.size
-    return mass * (y * y + z * z) / 12, mass * (x * x + z * z) / 12, mass * (x * x + y * y) / 12
-
-
-def _geometry(shape: Shape) -> str:
-    if shape.kind == "cylinder":
-        return f'<cylinder radius="{_f(shape.size[0])}" length="{_f(shape.size[1])}"/>'
-    return f'<box size="{_v(shape.size)}"/>'
-
-
-#: A link name -> the mesh URI that replaces its primitives (the ROS-package fixture).
-MeshURI = Callable[[str], str]
-
-
-def render_urdf(arm: Arm, mesh_uri: MeshURI | None = None, about: tuple[str, ...] = ()) -> str:
-    """The URDF text of one arm; with ``mesh_uri`` each link's geometry is one mesh."""
-    comment = ["Generated by robots/make_robot_urdfs.py: do not edit by hand.", *about, *arm.about]
-    out = ['<?xml version="1.0"?>', "<!--"]
-    out += [f"  {line}".rstrip() for line in comment]
-    out += ["-->", f'<robot name="{arm.name}">']
-    for mat, rgba in arm.materials.items():
-        out.append(f'  <material name="{mat}"><color rgba="{_v(rgba)}"/></material>')
-    for link in arm.links:
-        if not link.shapes:
-            out.append(f'  <link name="{link.name}"/>')
-            continue
-        out.append(f'  <link name="{link.name}">')
-        main = link.shapes[0]
-        ixx, iyy, izz = _inertia(main, link.mass)
-        out += [
-            "    <inertial>",
-            f'      <origin xyz="{_v(main.xyz)}" rpy="{_v(main.rpy)}"/>',
-            f'      <mass value="{_f(link.mass)}"/>',
-            f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" '
-            f'izz="{izz:.6g}"/>',
-            "    </inertial>",
-        ]
-        for tag in ("visual", "collision"):
-            if mesh_uri is not None:
-                out += [
-                    f"    <{tag}>",
-                    '      <origin xyz="0 0 0" rpy="0 0 0"/>',
-                    f'      <geometry><mesh filename="{mesh_uri(link.name)}"/></geometry>',
-                ]
-                if tag == "visual":
-                    out.append(f'      <material name="{main.material}"/>')
-                out.append(f"    </{tag}>")
-                continue
-            for shape in link.shapes:
-                out += [
-                    f"    <{tag}>",
-                    f'      <origin xyz="{_v(shape.xyz)}" rpy="{_v(shape.rpy)}"/>',
-                    f"      <geometry>{_geometry(shape)}</geometry>",
-                ]
-                if tag == "visual":
-                    out.append(f'      <material name="{shape.material}"/>')
-                out.append(f"    </{tag}>")
-        out.append("  </link>")
-    for j in arm.joints:
-        kind = "fixed" if j.axis is None else "revolute"
-        out += [
-            f'  <joint name="{j.name}" type="{kind}">',
-            f'    <parent link="{j.parent}"/>',
-            f'    <child link="{j.child}"/>',
-            f'    <origin xyz="{_v(j.xyz)}" rpy="{_v(j.rpy)}"/>',
-        ]
-        if j.axis is not None:
-            out += [
-                f'    <axis xyz="{_v(j.axis)}"/>',
-                f'    <limit lower="{_f(j.lower_deg * DEG)}" upper="{_f(j.upper_deg * DEG)}" '
-                f'velocity="{_f(j.velocity_deg_s * DEG)}" effort="{_f(j.effort)}"/>',
-            ]
-        out.append("  </joint>")
-    out += ["</robot>", ""]
-    return "\n".join(out)
 
 
 # ---------------------------------------------------------------------------------------
@@ -608,7 +475,7 @@ def ros_package_fixture() -> dict[str, bytes]:
         f"TEST FIXTURE: the KUKA arm below laid out as the ROS package {ROS_PACKAGE}, its",
         "geometry as one STL mesh per link (the same primitives, meshed with trimesh).",
     )
-    files[f"{ROS_PACKAGE}/urdf/kr6r700sixx.urdf"] = render_urdf(arm, uri, about).encode()
+    files[f"{ROS_PACKAGE}/urdf/kr6r700sixx.urdf"] = render_urdf(arm, STYLE, uri, about).encode()
     for link in arm.links:
         if link.shapes:
             files[f"{ROS_PACKAGE}/meshes/{link.name}.stl"] = link_mesh_stl(link)
@@ -642,13 +509,15 @@ ROBOTS: dict[str, Callable[[], Arm]] = {
 
 def robot_files() -> dict[str, bytes]:
     """The shipped robots: file contents by path relative to ``robots/``."""
-    return {f"{name}/{name}.urdf": render_urdf(make()).encode() for name, make in ROBOTS.items()}
+    return {
+        f"{name}/{name}.urdf": render_urdf(make(), STYLE).encode() for name, make in ROBOTS.items()
+    }
 
 
 def fixture_files() -> dict[str, bytes]:
     """The test fixtures: file contents by path relative to ``tests/data/robots/``."""
     offset = abb_irb4600(j6_lateral_offset=5 * MM)
-    files = {f"{offset.name}/{offset.name}.urdf": render_urdf(offset).encode()}
+    files = {f"{offset.name}/{offset.name}.urdf": render_urdf(offset, STYLE).encode()}
     files.update(ros_package_fixture())
     return files
 
