@@ -70,6 +70,7 @@ SUMMARY_KEYS = (
     "repulsive_steps",
     "ik_failures",
     "min_clearance_m",
+    "min_clearance_by_class_m",
     "collisions",
     "joint_limit_violations",
     "joint_speed_violations",
@@ -291,6 +292,8 @@ def _summary_rows(s: Mapping[str, Any]) -> list[tuple[str, str]]:
         rows.append((f"min Cx {name}", _fmt(v)))
     for name, v in (s.get("max_force") or {}).items():
         rows.append((f"max force {name}", _fmt(v)))
+    for name, v in (s.get("min_clearance_by_class_m") or {}).items():
+        rows.append((f"min clearance {name}", _fmt(v, "m")))
     for key, label in (
         ("collisions", "collisions"),
         ("joint_limit_violations", "joint limit violations"),

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ff3d import oscillation as osc
 from ff3d.ik import IKSolver
 from ff3d.path import PlannedPath
 from ff3d.robot import Robot
@@ -63,9 +64,19 @@ class Verification:
             then ``"tool"`` (if the scene has a tool offset) and ``"stream"``.
         obstacle_names: the scene's obstacles, in order.
         time: (T,) s, the trajectory's.
-        clearance: (T,) minimum over all bodies and obstacles.
-        robot_clearance: (T,) minimum over the links and the tool.
-        stream_clearance: (T,) the stream's.
+        clearance: (T,) the clearance that means something about the set-up: the
+            smallest of ``robot_clearance``, ``tool_clearance`` and ``stream_clearance``,
+            and of ``stream_surface_clearance`` where that is a collision (<= 0).
+        robot_clearance: (T,) the robot's links against every obstacle.
+        tool_clearance: (T,) the spray gun's (inf without a ``"tool"`` body).
+        stream_clearance: (T,) the stream against every obstacle except the surface it
+            paints at that step.
+        stream_surface_clearance: (T,) the stream against the surface it paints: its
+            body stops ``stream_stop_m`` short of the spot, so this is about that margin
+            (times the cosine of the stream's tilt) by design, and only a collision
+            (<= 0: the stream crosses its own surface before the spot) is news.
+        painted_obstacle: (T,) index into ``obstacle_names`` of the surface painted at
+            each step (-1 none).
         nearest_body: (T,) index into ``body_names`` of the body at ``clearance`` (-1 none).
         nearest_obstacle: (T,) index into ``obstacle_names`` (-1 none).
         collisions: intervals of consecutive colliding steps of one body/obstacle pair:
@@ -87,7 +98,10 @@ class Verification:
     time: FloatArray
     clearance: FloatArray
     robot_clearance: FloatArray
+    tool_clearance: FloatArray
     stream_clearance: FloatArray
+    stream_surface_clearance: FloatArray
+    painted_obstacle: NDArray[np.int64]
     nearest_body: NDArray[np.int64]
     nearest_obstacle: NDArray[np.int64]
     collisions: list[dict[str, Any]]
@@ -109,10 +123,25 @@ class Verification:
 
     @property
     def min_clearance_m(self) -> float | None:
-        """The smallest clearance of the whole trajectory; None if nothing was measured."""
-        if self.n_steps == 0 or not np.isfinite(self.clearance).any():
-            return None
-        return float(self.clearance.min())
+        """The smallest ``clearance`` of the whole trajectory; None if nothing was measured."""
+        return _finite_min(self.clearance)
+
+    @property
+    def clearance_by_class(self) -> dict[str, FloatArray]:
+        """(T,) per body class: ``robot`` (the links), ``tool``, ``stream`` (against every
+        obstacle but the painted surface) and ``stream_surface`` (against it)."""
+        return {
+            "robot": self.robot_clearance,
+            "tool": self.tool_clearance,
+            "stream": self.stream_clearance,
+            "stream_surface": self.stream_surface_clearance,
+        }
+
+    @property
+    def min_clearance_by_class_m(self) -> dict[str, float | None]:
+        """The smallest distance of each body class over the trajectory (None where the
+        class has nothing to measure: no gun, no obstacle but the painted surface...)."""
+        return {c: _finite_min(a) for c, a in self.clearance_by_class.items()}
 
     def nearest(self, step: int) -> tuple[str | None, str | None]:
         """Names of the body and obstacle nearest to each other at one step."""
@@ -132,11 +161,18 @@ class Verification:
         ``min_clearance_m`` is None when there was nothing to measure)."""
         return {
             "min_clearance_m": self.min_clearance_m,
+            "min_clearance_by_class_m": self.min_clearance_by_class_m,
             "collisions": [dict(c) for c in self.collisions],
             "joint_limit_violations": [dict(v) for v in self.joint_limit_violations],
             "joint_speed_violations": [dict(v) for v in self.joint_speed_violations],
             "verify_time_s": self.compute_time_s,
         }
+
+
+def _finite_min(a: FloatArray) -> float | None:
+    """The smallest value of ``a`` (T,); None if it holds no finite value."""
+    finite = np.isfinite(a)
+    return float(a[finite].min()) if finite.any() else None
 
 
 @dataclass(eq=False)
@@ -150,7 +186,16 @@ class Trajectory:
         foci: (T, F, 2, 3) world foci (P1, P2). cx: (T, F). er: (T, F).
         force: (T, F, 3) eq. 8 force vectors. min_point: (T, F, 3) smallest-Cx points.
         min_obstacle: (T, F) obstacle index (-1 none). moment: (T, 3) the moment that
-        acted (drives step k+1). branch: (T,) 0 spring, 1 repulsive, 2 sum (eq. 14).
+        acted (drives step k+1). branch: (T,) 0 spring, 1 repulsive, 2 sum (eq. 14; the
+        damped mode sums).
+        stream_length: (T,) m, nozzle to spot (None: the scene's fixed length; see
+            :attr:`lengths`). joint_limit_torque: (T, 6) the joint-limit field's torque
+            per joint; joint_limit_moment: (T, 3) its moment on the stream, part of
+            ``moment`` (None: no field).
+        compute_time_s: ``prepare_s + plan_s``. prepare_s: the scene's preparation
+            (robot, meshes, BVHs, path; 0 when it was given). plan_s: the path's steps,
+            the step loop and this trajectory. compile_s: the step loop's compilation (or
+            loading from numba's cache) in this process, in neither.
     """
 
     scene: Scene
@@ -177,6 +222,12 @@ class Trajectory:
     ik_failure: IKFailure | None = None
     verification: Verification | None = None  # the exact check, when run
     extra: dict[str, Any] = field(default_factory=dict)
+    stream_length: FloatArray | None = None
+    joint_limit_torque: FloatArray | None = None
+    joint_limit_moment: FloatArray | None = None
+    prepare_s: float = 0.0
+    plan_s: float = 0.0
+    compile_s: float = 0.0
 
     @property
     def n_steps(self) -> int:
@@ -193,6 +244,33 @@ class Trajectory:
     @property
     def force_magnitude(self) -> FloatArray:
         return np.linalg.norm(self.force, axis=-1)
+
+    @property
+    def lengths(self) -> FloatArray:
+        """(T,) the stream's length at each step, m (the fixed length broadcast when the
+        trajectory does not hold them)."""
+        if self.stream_length is not None:
+            return np.asarray(self.stream_length)
+        return np.full(self.n_steps, float(self.scene.stream.length_m))
+
+    def field_acting(self) -> NDArray[np.bool_]:
+        """(T,) True where a protected link's force or the joint-limit field's torque is
+        not zero."""
+        acting = np.any(self.force_magnitude > 0.0, axis=1) if self.n_steps else np.zeros(0, bool)
+        if self.joint_limit_torque is not None:
+            acting = acting | np.any(self.joint_limit_torque != 0.0, axis=1)
+        return np.asarray(acting, dtype=bool)
+
+    def stream_angular_acceleration(self) -> FloatArray:
+        """(T,) rad/s², the stream direction's angular acceleration, NaN at both ends
+        (:func:`ff3d.oscillation.angular_acceleration`)."""
+        return osc.angular_acceleration(self.stream_dir, self.scene.planner.dt_s)
+
+    def oscillation(self) -> osc.Oscillation:
+        """The oscillation measure (:mod:`ff3d.oscillation`, docs/plan-format.md)."""
+        return osc.measure(
+            self.stream_dir, self.nozzle, self.field_acting(), self.scene.planner.dt_s
+        )
 
     def nozzle_speed(self) -> FloatArray:
         """End-effector (nozzle) speed per step, m/s (the paper's Figs 8 and 11); 0 at step 0."""
@@ -252,6 +330,15 @@ class Trajectory:
             else {},
             "repulsive_steps": int(np.sum(self.branch != BRANCH_SPRING)),
             "ik_failures": [] if self.ik_failure is None else [self.ik_failure.to_dict()],
+            "prepare_s": self.prepare_s,
+            "plan_s": self.plan_s,
+            "compile_s": self.compile_s,
+            **self.oscillation().summary(),
+            "stream_length_min_m": float(self.lengths.min()) if self.n_steps else None,
+            "stream_length_max_m": float(self.lengths.max()) if self.n_steps else None,
+            "joint_limit_steps": 0
+            if self.joint_limit_torque is None
+            else int(np.sum(np.any(self.joint_limit_torque != 0.0, axis=1))),
         }
         if self.verification is not None:
             out.update(self.verification.summary())
@@ -259,11 +346,13 @@ class Trajectory:
             out.update(
                 {
                     "min_clearance_m": None,
+                    "min_clearance_by_class_m": None,
                     "collisions": None,
                     "joint_limit_violations": None,
                     "joint_speed_violations": None,
                 }
             )
+        out["verify_s"] = None if self.verification is None else self.verification.compute_time_s
         return out
 
 

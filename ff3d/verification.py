@@ -86,7 +86,12 @@ WINDING_INSIDE = 0.5
 #: Points times triangles per winding-number block (bounds the temporary memory).
 _WINDING_BLOCK = 1 << 20
 
-ROBOT, STREAM = 0, 1  # the two groups whose minimum distances are kept exactly
+#: The body classes whose minimum distances are kept exactly, per step: the robot's links,
+#: the tool (gun), the stream against every obstacle but the surface it paints at that
+#: step, and the stream against that surface (its end stops ``stream_stop_m`` short of
+#: the spot, so this one is the intended near-contact, not a clearance of the arm).
+ROBOT, TOOL, STREAM, STREAM_SURFACE = 0, 1, 2, 3
+CLASS_NAMES = ("robot", "tool", "stream", "stream_surface")
 
 
 # ---------------------------------------------------------------------------------------
@@ -300,13 +305,15 @@ def _intervals(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 @dataclass(eq=False)
 class _Inputs:
     """The plan's arrays, checked: ``q`` (T, n) rad, ``nozzle`` and ``spot`` (T, 3) m,
-    ``times`` (T,) s, and ``stop`` m (the stream body stops this far short of the spot)."""
+    ``times`` (T,) s, ``stop`` m (the stream body stops this far short of the spot) and
+    ``painted`` (T,) the obstacle whose surface the spot is on at each step (-1: none)."""
 
     q: FloatArray
     nozzle: FloatArray
     spot: FloatArray
     times: FloatArray
     stop: float
+    painted: NDArray[np.int64]
 
     @property
     def n_steps(self) -> int:
@@ -408,12 +415,13 @@ class _Distances:
 
 @dataclass(eq=False)
 class _Minima:
-    """Per step (T,): the clearance over everything, over the robot (links and tool) and
-    of the stream, and the nearest body and obstacle (-1 where nothing was measured)."""
+    """Per step: ``by_class`` (C, T) the smallest distance of each body class
+    (:data:`CLASS_NAMES`; inf where it has nothing to measure), ``clearance`` (T,) the
+    smallest of the robot, tool and stream classes and of a stream-surface collision,
+    and the body and obstacle at it (-1 where nothing was measured)."""
 
+    by_class: FloatArray
     clearance: FloatArray
-    robot: FloatArray
-    stream: FloatArray
     nearest_body: NDArray[np.int64]
     nearest_obstacle: NDArray[np.int64]
 
@@ -460,17 +468,20 @@ def verify(
     posed = _world_poses(prep, inp, rs, stream)
     obs = _obstacles(prep)
     bounds = _bounds(posed, obs)
-    found = _branch_and_bound(posed, obs, bounds, exhaustive=exhaustive)
+    found = _branch_and_bound(posed, obs, bounds, inp.painted, exhaustive=exhaustive)
     _buried_bodies(posed, obs, bounds, found)
-    minima = _per_step_minima(posed, found.dist)
+    minima = _per_step_minima(posed, found.dist, inp.painted)
     collisions = _collision_intervals(posed, obs, found, body_names, inp.times)
     return Verification(
         body_names=tuple(body_names),
         obstacle_names=obs.names,
         time=inp.times,
         clearance=minima.clearance,
-        robot_clearance=minima.robot,
-        stream_clearance=minima.stream,
+        robot_clearance=minima.by_class[ROBOT],
+        tool_clearance=minima.by_class[TOOL],
+        stream_clearance=minima.by_class[STREAM],
+        stream_surface_clearance=minima.by_class[STREAM_SURFACE],
+        painted_obstacle=inp.painted,
         nearest_body=minima.nearest_body,
         nearest_obstacle=minima.nearest_obstacle,
         collisions=collisions,
@@ -515,7 +526,16 @@ def _checked_inputs(traj: Trajectory, prep: PreparedPlan, stream_stop_m: float |
     stop = prep.scene.stream.spot_margin_m if stream_stop_m is None else float(stream_stop_m)
     if not (math.isfinite(stop) and stop >= 0):
         raise ValueError(f"stream_stop_m: expected a finite distance >= 0 m, got {stream_stop_m}")
-    return _Inputs(q, nozzle, spot, times, stop)
+    return _Inputs(q, nozzle, spot, times, stop, _painted(prep, T))
+
+
+def _painted(prep: PreparedPlan, n_steps: int) -> NDArray[np.int64]:
+    """(T,) the obstacle whose surface the spot is on at each step: the path's work
+    surface (every step of a plan is on it), -1 without a path or that obstacle."""
+    names = [o.name for o in prep.scene.obstacles]
+    path = prep.scene.path
+    o = names.index(path.surface) if path is not None and path.surface in names else -1
+    return np.full(n_steps, o, dtype=np.int64)
 
 
 def _body_shapes(prep: PreparedPlan) -> _RobotShapes:
@@ -535,7 +555,7 @@ def _body_shapes(prep: PreparedPlan) -> _RobotShapes:
     tool_len = float(np.linalg.norm(t_tool))
     if tool_len > TOOL_MIN_LENGTH_M:
         out.body_names.append("tool")
-        out.shapes.append(_capsule(len(out.body_names) - 1, ROBOT, TOOL_RADIUS_M, tool_len))
+        out.shapes.append(_capsule(len(out.body_names) - 1, TOOL, TOOL_RADIUS_M, tool_len))
         out.link.append(robot.n_links - 1)  # the flange (tip link)
         T_tool = np.eye(4)
         T_tool[:3, :3] = _frames_along(t_tool / tool_len)[0]
@@ -670,36 +690,50 @@ def _bounds(posed: _Posed, obs: _Obstacles) -> _Bounds:
     return _Bounds(lb, depth_ub)
 
 
+def _class_search_start(posed: _Posed, n_obstacles: int, painted: int, k: int) -> list[float]:
+    """The best distance per class (:data:`CLASS_NAMES`) a search at step k starts
+    from: inf for a class with something to measure, -inf for one without (it must not
+    hold the search open)."""
+    has = [False] * len(CLASS_NAMES)
+    for s in posed.shapes[: posed.n_robot]:
+        has[s.group] = True
+    if posed.stream.present[k]:
+        has[STREAM_SURFACE] = painted >= 0
+        has[STREAM] = n_obstacles > (1 if painted >= 0 else 0)
+    return [math.inf if h else -math.inf for h in has]
+
+
 def _branch_and_bound(
-    posed: _Posed, obs: _Obstacles, bounds: _Bounds, *, exhaustive: bool
+    posed: _Posed, obs: _Obstacles, bounds: _Bounds, painted: NDArray[np.int64], *, exhaustive: bool
 ) -> _Distances:
     """Per step, the exact distances of the (shape, obstacle) pairs in increasing
-    lower-bound order until the bound exceeds the best distance found, for the robot and
-    the stream separately (so both minima are exact); every pair whose bounds overlap is
-    computed, so that every collision is found. ``exhaustive``: every pair."""
+    lower-bound order until the bound exceeds the best distance found, for each body
+    class separately (so every class minimum is exact); every pair whose bounds overlap
+    is computed, so that every collision is found. ``exhaustive``: every pair."""
     T, S, O = len(posed.poses), len(posed.shapes), len(obs.names)
     P = S * O
     found = _Distances(np.full((T, S, O), np.inf), np.zeros((T, S, O), dtype=bool), 0, [])
     if not (T and O):
         return found
     dist, colliding, candidates = found.dist, found.colliding, found.candidates
-    pair_group = [posed.shapes[p // O].group for p in range(P)]
+    pair_class = [posed.shapes[p // O].group for p in range(P)]
     fcl_object, obs_objs = posed.fcl_object, obs.objects
     capsule_ends, end_spheres = posed.capsule_ends, posed.end_spheres
-    has_robot, has_stream = posed.n_robot > 0, posed.stream.present
     flat_lb = bounds.distance.reshape(T, P)
     order = np.argsort(flat_lb, axis=1, kind="stable").tolist()
     lb_list = flat_lb.tolist()
+    painted_list = painted.tolist()
     n_queries = 0
     for k in range(T):
-        # a group with nothing to measure must not hold the search open
-        best = [math.inf if has_robot else -math.inf, math.inf if has_stream[k] else -math.inf]
+        best = _class_search_start(posed, O, painted_list[k], k)
         lbk = lb_list[k]
         for p in order[k]:
             lo_b = lbk[p]
-            g = pair_group[p]
+            g = pair_class[p]
+            if g == STREAM and p % O == painted_list[k]:
+                g = STREAM_SURFACE
             if lo_b > 0.0 and not exhaustive:
-                if lo_b >= best[ROBOT] and lo_b >= best[STREAM]:
+                if lo_b >= max(best):
                     break
                 if lo_b >= best[g]:
                     continue
@@ -775,23 +809,35 @@ def _buried_bodies(posed: _Posed, obs: _Obstacles, bounds: _Bounds, found: _Dist
             found.dist[k, j, o] = _penetration(posed, obs, bounds, (k, j, o), at_least)
 
 
-def _per_step_minima(posed: _Posed, dist: FloatArray) -> _Minima:
-    """The smallest distances per step, overall, of the robot and of the stream, and
-    which body and obstacle are nearest."""
+def _per_step_minima(posed: _Posed, dist: FloatArray, painted: NDArray[np.int64]) -> _Minima:
+    """The smallest distance of each body class per step, the clearance (the robot, tool
+    and stream classes, and the stream against its painted surface where that collides),
+    and which body and obstacle are at it."""
     T, S, O = dist.shape
-    P, n_robot = S * O, posed.n_robot
-    if not (T and P):
-        inf, none = np.full(T, np.inf), np.full(T, -1, dtype=np.int64)
-        return _Minima(inf, inf.copy(), inf.copy(), none, none.copy())
-    flat = dist.reshape(T, P)
+    C = len(CLASS_NAMES)
+    by_class = np.full((C, T), np.inf)
+    if not (T and S and O):
+        none = np.full(T, -1, dtype=np.int64)
+        return _Minima(by_class, np.full(T, np.inf), none, none.copy())
+    rows = np.arange(T)
+    on_surface = np.zeros((T, S, O), dtype=bool)  # the stream against its painted surface
+    has_surface = painted >= 0
+    on_surface[rows[has_surface], S - 1, painted[has_surface]] = True
+    shape_class = np.array([s.group for s in posed.shapes])
+    for c in (ROBOT, TOOL, STREAM):
+        mask = (shape_class == c)[None, :, None] & ~on_surface
+        if mask.any():
+            by_class[c] = np.where(mask, dist, np.inf).reshape(T, -1).min(axis=1)
+    by_class[STREAM_SURFACE] = np.where(on_surface, dist, np.inf).reshape(T, -1).min(axis=1)
+    real = np.where(on_surface & (dist > 0.0), np.inf, dist)  # the surface: a collision only
+    flat = real.reshape(T, S * O)
     best_p = flat.argmin(axis=1)
-    clearance = flat[np.arange(T), best_p]
+    clearance = flat[rows, best_p]
     found = np.isfinite(clearance)
-    bodies = [posed.shapes[p // O].body for p in best_p]
+    bodies = np.array([posed.shapes[p // O].body for p in best_p], dtype=np.int64)
     return _Minima(
+        by_class=by_class,
         clearance=clearance,
-        robot=dist[:, :n_robot].reshape(T, -1).min(axis=1) if n_robot else np.full(T, np.inf),
-        stream=dist[:, -1].min(axis=1),
         nearest_body=np.where(found, bodies, -1).astype(np.int64),
         nearest_obstacle=np.where(found, best_p % O, -1).astype(np.int64),
     )

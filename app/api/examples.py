@@ -170,6 +170,12 @@ EXAMPLE_SUMMARY: dict[str, Any] = {
     "repulsive_steps": 0,
     "ik_failures": [],
     "min_clearance_m": 0.21,
+    "min_clearance_by_class_m": {
+        "robot": 0.21,
+        "tool": None,
+        "stream": None,
+        "stream_surface": 0.019,
+    },
     "collisions": [],
     "joint_limit_violations": [],
     "joint_speed_violations": [],

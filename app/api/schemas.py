@@ -224,6 +224,11 @@ class PlanSummary(_Response):
     repulsive_steps: int
     ik_failures: list[IKFailureOut]
     min_clearance_m: float | None
+    min_clearance_by_class_m: dict[str, float | None] | None = Field(
+        description="the smallest distance of each body class, m: robot (links), tool, stream "
+        "(against every obstacle but its painted surface), stream_surface (against that "
+        "surface; about spot_margin by design); null for a class with nothing to measure"
+    )
     collisions: list[CollisionOut] | None
     joint_limit_violations: list[JointLimitViolationOut] | None
     joint_speed_violations: list[JointSpeedViolationOut] | None

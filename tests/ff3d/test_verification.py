@@ -38,6 +38,7 @@ DEPTH_TOL = 1e-5  # m: FCL's EPA penetration depth
 HOME = np.array([0.0, 0.0, math.pi / 2, 0.0, -math.pi / 2, 0.0])
 SUMMARY_KEYS = {
     "min_clearance_m",
+    "min_clearance_by_class_m",
     "collisions",
     "joint_limit_violations",
     "joint_speed_violations",
@@ -185,7 +186,8 @@ def test_tool_body_is_a_capsule_from_flange_to_nozzle() -> None:
     prep = _placed(scene, "probe", T_flange @ _translate(x=TOOL_RADIUS_M + gap + 0.01, z=0.06))
     v = verify(_traj(prep, HOME), prep)
     assert "tool" in v.body_names
-    assert v.robot_clearance[0] == pytest.approx(gap, abs=DIST_TOL)
+    assert v.tool_clearance[0] == pytest.approx(gap, abs=DIST_TOL)
+    assert v.robot_clearance[0] > gap + 0.005  # the links are farther: the gun is its own class
     assert v.nearest(0) == ("tool", "probe")
     # no offset, no tool body
     bare = prepare(_scene([]))
@@ -337,6 +339,115 @@ def test_stream_through_a_plate_and_its_stop_short_of_the_spot() -> None:
 
 
 # ---------------------------------------------------------------------------------------
+# clearance per body class
+
+
+def _painted_scene(
+    obstacles: list[dict[str, Any]], *, tilt: float = 0.0, shift: float = 0.0
+) -> Scene:
+    """The arm at HOME with a 120 mm gun, its 300 mm stream ending on a painted plate
+    (the path's work surface): the plate's face is normal to the stream at the spot, then
+    turned by ``tilt`` rad about the x axis through the spot and moved ``shift`` m
+    towards the nozzle. Obstacles are given in the flange frame (``pose.xyz``)."""
+    from ff3d.data import robot_urdf
+    from ff3d.robot import load_robot
+
+    T_flange = load_robot(robot_urdf("denso_vs6556")).fk(HOME)[-1]
+    gun = 0.12
+    spot = T_flange @ np.array([0.0, 0.0, gun + 0.3, 1.0])
+    R_plate = T_flange[:3, :3] @ tf.matrix_from_rpy([tilt, 0.0, 0.0])
+    face = spot[:3] - shift * T_flange[:3, 2]
+    plate = {
+        "name": "plate",
+        "box": {"size": [0.4, 0.4, 0.02]},
+        "pose": {
+            "xyz": list(face + 0.01 * R_plate[:, 2]),
+            "rpy": list(tf.rpy_from_matrix(R_plate)),
+        },
+        "work_surface": True,
+    }
+    placed = [
+        {**o, "pose": {"xyz": list((T_flange @ np.array([*o["pose"]["xyz"], 1.0]))[:3])}}
+        for o in obstacles
+    ]
+    along = R_plate[:, 0]
+    return scene_from_dict(
+        {
+            "format": "ff3d-scene/1",
+            "name": "classes",
+            "robot": {"urdf": "denso_vs6556", "tool": {"xyz": [0, 0, gun], "rpy": [0, 0, 0]}},
+            "stream": {"length": 0.3, "spot_margin": 0.02},
+            "obstacles": [plate, *placed],
+            "path": {
+                "surface": "plate",
+                "waypoints": [list(face - 0.05 * along), list(face + 0.05 * along)],
+            },
+        }
+    )
+
+
+def test_clearance_per_body_class_against_hand_placed_obstacles() -> None:
+    # probes beside the gun (25 mm from its capsule at mid-length) and beside the stream
+    # (12 mm from its capsule, 150 mm down it); the stream's end stops 20 mm short of
+    # the painted plate: 19 mm from it, its own class, not the plan's clearance
+    r = STREAM_RADIUS_M
+    scene = _painted_scene(
+        [
+            {"name": "gun_probe", "box": {"size": [0.02, 0.04, 0.04]},
+             "pose": {"xyz": [TOOL_RADIUS_M + 0.025 + 0.01, 0.0, 0.06]}},
+            {"name": "stream_probe", "box": {"size": [0.02, 0.04, 0.04]},
+             "pose": {"xyz": [-(r + 0.012 + 0.01), 0.0, 0.12 + 0.15]}},
+        ]
+    )  # fmt: skip
+    prep = prepare(scene)
+    v = verify(_traj(prep, HOME), prep)
+    assert v.painted_obstacle.tolist() == [0]
+    assert v.tool_clearance[0] == pytest.approx(0.025, abs=DIST_TOL)
+    assert v.stream_clearance[0] == pytest.approx(0.012, abs=DIST_TOL)
+    assert v.stream_surface_clearance[0] == pytest.approx(0.02 - r, abs=DIST_TOL)
+    assert v.robot_clearance[0] > 0.025  # the links: nothing near them
+    assert v.clearance[0] == v.stream_clearance[0] and v.nearest(0) == ("stream", "stream_probe")
+    by_class = v.summary()["min_clearance_by_class_m"]
+    assert by_class == {
+        "robot": v.robot_clearance[0],
+        "tool": pytest.approx(0.025, abs=DIST_TOL),
+        "stream": pytest.approx(0.012, abs=DIST_TOL),
+        "stream_surface": pytest.approx(0.02 - r, abs=DIST_TOL),
+    }
+    assert v.summary()["min_clearance_m"] == pytest.approx(0.012, abs=DIST_TOL)
+    assert v.collisions == []
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.4, 1.0])
+def test_stream_against_its_painted_surface_is_the_margin_times_the_tilt_cosine(
+    tilt: float,
+) -> None:
+    # a plate turned about the spot: the stream's end, 20 mm short of the spot, is
+    # 20 cos(tilt) mm from the plane; with nothing else near, the plan's clearance is
+    # the arm's, never that margin
+    prep = prepare(_painted_scene([], tilt=tilt))
+    v = verify(_traj(prep, HOME), prep)
+    expect = 0.02 * math.cos(tilt) - STREAM_RADIUS_M
+    assert v.stream_surface_clearance[0] == pytest.approx(expect, abs=DIST_TOL)
+    assert v.stream_clearance[0] == math.inf  # the plate is the only obstacle
+    assert v.summary()["min_clearance_by_class_m"]["stream"] is None
+    assert v.clearance[0] == min(v.robot_clearance[0], v.tool_clearance[0]) > 0.1
+
+
+def test_stream_through_its_own_surface_before_the_spot_is_a_collision() -> None:
+    # the plate 30 mm nearer the nozzle than the spot: the stream's body (to 20 mm short
+    # of the spot) enters it 10 mm, plus its radius; that collision is the plan's
+    # clearance and is listed, against the painted surface
+    prep = prepare(_painted_scene([], shift=0.03))
+    v = verify(_traj(prep, HOME), prep)
+    depth = 0.01 + STREAM_RADIUS_M
+    assert v.stream_surface_clearance[0] == pytest.approx(-depth, abs=DEPTH_TOL)
+    assert v.clearance[0] == v.stream_surface_clearance[0]
+    assert v.summary()["min_clearance_m"] == pytest.approx(-depth, abs=DEPTH_TOL)
+    assert [(c["body"], c["obstacle"]) for c in v.collisions] == [("stream", "plate")]
+
+
+# ---------------------------------------------------------------------------------------
 # branch and bound against brute force
 
 
@@ -425,7 +536,7 @@ def test_branch_and_bound_equals_all_pairs(rng: np.random.Generator) -> None:
     ex = verify(traj, prep, exhaustive=True)
     assert ex.exact_queries == 300 * ex.n_pairs
     assert v.exact_queries < 0.5 * ex.exact_queries  # the bound prunes
-    for a in ("clearance", "robot_clearance", "stream_clearance"):
+    for a in ("clearance", *(f"{c}_clearance" for c in v.clearance_by_class)):
         np.testing.assert_array_equal(getattr(v, a), getattr(ex, a))
     assert v.collisions == ex.collisions
     # some configurations collide and some are clear, or the test proves little
@@ -465,7 +576,7 @@ def test_branch_and_bound_equals_all_pairs(rng: np.random.Generator) -> None:
 
 def test_plan_with_verify_end_to_end() -> None:
     # case 1's committed layout, shortened: the stream stays normal to the ceiling, so
-    # its clearance is the spot margin less the stream radius
+    # its clearance to the ceiling is the spot margin less the stream radius
     scene = scene_from_dict(
         {
             "format": "ff3d-scene/1",
@@ -497,9 +608,17 @@ def test_plan_with_verify_end_to_end() -> None:
     assert isinstance(s["min_clearance_m"], float) and s["min_clearance_m"] > 0
     assert s["collisions"] == [] and s["joint_limit_violations"] == []
     margin = scene.stream.spot_margin_m
-    near_ceiling = np.array([v.nearest(k) == ("stream", "ceiling") for k in range(v.n_steps)])
-    assert near_ceiling.all()
-    np.testing.assert_allclose(v.stream_clearance, margin - STREAM_RADIUS_M, atol=1e-6)
+    # the stream against the ceiling it paints is the margin, by design: its own class,
+    # not the plan's clearance (that is the arm's and the stream's against the wall)
+    np.testing.assert_allclose(v.stream_surface_clearance, margin - STREAM_RADIUS_M, atol=1e-6)
+    assert np.all(v.painted_obstacle == v.obstacle_names.index("ceiling"))
+    np.testing.assert_array_equal(v.clearance, np.minimum(v.robot_clearance, v.stream_clearance))
+    assert s["min_clearance_m"] > margin
+    assert s["min_clearance_by_class_m"]["stream_surface"] == pytest.approx(
+        margin - STREAM_RADIUS_M
+    )
+    assert s["min_clearance_by_class_m"]["tool"] is None  # no gun in this scene
+    assert ("stream", "ceiling") not in {v.nearest(k) for k in range(v.n_steps)}
     assert s["verify_time_s"] == v.compute_time_s > 0
     json.dumps(s, allow_nan=False)  # plain JSON: no NaN, no inf, no numpy scalars
 
