@@ -69,6 +69,8 @@ class ApiError(Exception):
         self.msg = msg
         if error_type is not None:
             self.error_type = error_type
+        #: extra response headers (``Retry-After`` for back-pressure answers)
+        self.headers: dict[str, str] = {}
 
     @property
     def body(self) -> dict[str, Any]:
@@ -131,12 +133,38 @@ class NotFinished(ApiError):
     what = "the job has not finished"
 
 
-class TooManyJobs(ApiError):
-    """``FF3D_API_MAX_JOBS`` jobs are queued or running."""
+class Overloaded(ApiError):
+    """Back-pressure: the server has no room for this request now. Answered at once, with
+    ``Retry-After`` (whole seconds, an estimate from the plans ahead and the measured
+    time per plan), instead of letting the request wait until the client gives up."""
 
     status_code = 429
+    error_type = "overloaded"
+    what = "the server is busy: retry after the `Retry-After` header's seconds"
+
+    def __init__(self, loc: Sequence[str | int], msg: str, retry_after_s: int):
+        super().__init__(loc, f"{msg}; retry in {retry_after_s} s")
+        self.retry_after_s = retry_after_s
+        self.headers["Retry-After"] = str(retry_after_s)
+
+
+class TooManyJobs(Overloaded):
+    """``FF3D_API_MAX_JOBS`` jobs are queued or running."""
+
     error_type = "too_many_jobs"
-    what = "too many jobs"
+
+
+class PoolFull(Overloaded):
+    """Every planning worker is busy and ``FF3D_API_QUEUE_PER_WORKER`` plans per worker
+    wait already."""
+
+    error_type = "pool_full"
+
+
+class TooManyBatches(Overloaded):
+    """``FF3D_API_MAX_BATCHES`` batches (``POST /plans``) are being answered."""
+
+    error_type = "too_many_batches"
 
 
 class Cancelled(ApiError):
@@ -201,7 +229,7 @@ async def _invalid_request(request: Request, exc: Exception) -> JSONResponse:
 
 async def _api_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, ApiError)
-    return _json(exc.status_code, exc.body)
+    return _json(exc.status_code, exc.body, exc.headers)
 
 
 async def _http_error(request: Request, exc: Exception) -> JSONResponse:

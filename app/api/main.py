@@ -9,20 +9,37 @@ the job store; on shutdown it cancels the jobs and stops the workers.
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
-from collections.abc import AsyncIterator
+import os
+from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 
 from app.api.body_limit import BodySizeLimit
-from app.api.errors import install_handlers
-from app.api.jobs import JobStore
+from app.api.errors import error_body, install_handlers
+from app.api.job_db import JobDB
+from app.api.jobs import BatchGate, JobStore
 from app.api.pool import PlanPool
 from app.api.routers import data, jobs, plan
 from app.api.settings import ENV_VARS, ApiSettings
+from app.auth import UNAUTHORIZED, TokenAuth, check_bind
 from app.defaults import DEFAULT_API_PORT, DEFAULT_HOST
 from app.signals import stopped_by_signals
+from app.state import lock_server_folder
+
+#: The jobs database's file in the API's state folder.
+JOBS_DB = "jobs.sqlite3"
+#: Origins allowed to call the API from a browser page (comma-separated); unset: none.
+CORS_ENV = "FF3D_API_CORS_ORIGINS"
+
+
+def cors_from_env() -> list[str]:
+    """The origins of ``FF3D_API_CORS_ORIGINS`` (empty: CORS off, the default)."""
+    return [o.strip() for o in os.environ.get(CORS_ENV, "").split(",") if o.strip()]
 
 log = logging.getLogger("ff3d.api")
 
@@ -45,9 +62,17 @@ Parameter overrides use the scene files' names (`planner.speed_mps`, `stream.len
 422 invalid input (the `loc` names the field, e.g. `["body", "parameters", "planner",
 "dt_s"]`) or an exceeded limit (`type: limit_exceeded`), 404 an unknown scene or job,
 400 a name that leaves the data folder, 413 a body over the size limit, 409 a job result
-asked for before the job finished, 429 too many jobs, 500 a bug. A plan stopped by an IK
-failure, or one that collides, is a 200 result: `summary.completed` false with
-`summary.ik_failures`, or `summary.collisions`.
+asked for before the job finished, 429 the server is busy (a full planning queue, too
+many batches or jobs: answered at once, with `Retry-After` in seconds), 401 a missing or
+wrong token (a server started with one: `Authorization: Bearer <token>` on every route
+but `/health`), 500 a bug. A plan stopped by an IK failure, or one that collides, is a
+200 result: `summary.completed` false with `summary.ik_failures`, or
+`summary.collisions`.
+
+**Jobs** are kept in the server's state folder (SQLite): a restart keeps every finished
+result; a job the server stopped in the middle of is `interrupted` (its finished items
+keep their results). Finished jobs expire by the `job_ttl_s`, `keep_jobs` and
+`keep_bytes` limits below.
 
 **Limits** (this server's values; set each by its environment variable):
 
@@ -57,26 +82,66 @@ failure, or one that collides, is a 200 result: `summary.completed` false with
 """
 
 
+#: What a job that was running when the server stopped says (``interrupted``).
+STOPPED_MESSAGE = (
+    "the server was stopped while this job ran: the items that had finished keep their "
+    "results; the others did not run: send them again"
+)
+
+
+def _job_store(pool: PlanPool, settings: ApiSettings, state_dir: Path | None) -> JobStore:
+    db = JobDB(None if state_dir is None else state_dir / JOBS_DB)
+    store = JobStore(
+        pool,
+        db,
+        max_jobs=settings.max_jobs,
+        ttl_s=settings.job_ttl_s,
+        keep_jobs=settings.keep_jobs,
+        keep_bytes=settings.keep_bytes,
+    )
+    store.recover()
+    return store
+
+
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: ApiSettings = app.state.settings
-    pool = PlanPool(settings.workers, settings.plan_limits())
+    pool = PlanPool(settings.workers, settings.plan_limits(), settings.queue_per_worker)
     app.state.pool = pool
-    app.state.jobs = JobStore(pool, settings.max_jobs)
+    app.state.batches = BatchGate(pool, settings.max_batches)
+    app.state.jobs = store = await asyncio.to_thread(_job_store, pool, settings, app.state.state_dir)
     await asyncio.to_thread(pool.start)
     log.info("ff3d API: %d planning workers ready", pool.workers)
     try:
         yield
     finally:
-        app.state.jobs.cancel_all()
+        store.cancel_all(STOPPED_MESSAGE)
         await asyncio.to_thread(pool.shutdown)
+        await asyncio.to_thread(store.wait_all, 30.0)
+        store.db.close()
 
 
-def create_api(settings: ApiSettings | None = None) -> FastAPI:
+def create_api(
+    settings: ApiSettings | None = None,
+    *,
+    state_dir: Path | None = None,
+    token: str | None = None,
+    cors_origins: Sequence[str] | None = None,
+) -> FastAPI:
     """The REST API app; ``settings`` default to :meth:`ApiSettings.from_env`.
 
     The worker pool and the job store exist while the app runs (its lifespan), on
     ``app.state.pool`` and ``app.state.jobs``; the settings are on ``app.state.settings``.
+
+    Args:
+        settings: limits and workers.
+        state_dir: the folder of the jobs database (``jobs.sqlite3``; the servers give
+            their folder in the state folder, :func:`app.state.lock_server_folder`).
+            None: the jobs live in memory only, gone with the process.
+        token: every route but ``/health`` then requires ``Authorization: Bearer
+            <token>`` (:mod:`app.auth`); None: no authentication (loopback only).
+        cors_origins: origins allowed to call the API from a browser page; default
+            ``FF3D_API_CORS_ORIGINS`` (comma-separated), empty: CORS off.
     """
     settings = settings if settings is not None else ApiSettings.from_env()
     app = FastAPI(
@@ -86,7 +151,23 @@ def create_api(settings: ApiSettings | None = None) -> FastAPI:
         lifespan=_lifespan,
     )
     app.state.settings = settings
+    app.state.state_dir = state_dir
+    # the last added is the outermost: CORS (its preflights carry no token), then the
+    # token, then the body size
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if token is not None:
+        refusal = error_body(["header", "authorization"], UNAUTHORIZED, "unauthorized")
+        app.add_middleware(
+            TokenAuth, token=token, open_paths=("/health",), refusal=json.dumps(refusal).encode()
+        )
+    origins = cors_origins if cors_origins is not None else cors_from_env()
+    if origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(origins),
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["Authorization", "Content-Type"],
+        )
     install_handlers(app)
     for r in (data.router, plan.router, jobs.router):
         app.include_router(r)
@@ -94,19 +175,36 @@ def create_api(settings: ApiSettings | None = None) -> FastAPI:
 
 
 def run_api(
-    host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, settings: ApiSettings | None = None
+    host: str = DEFAULT_HOST,
+    port: int = DEFAULT_API_PORT,
+    settings: ApiSettings | None = None,
+    *,
+    state: str | os.PathLike[str] | None = None,
+    token: str | None = None,
 ) -> None:
     """Serve the API with uvicorn until SIGINT or SIGTERM (``ff3d api``); blocking.
 
     Args:
-        host: the interface to bind (loopback by default).
+        host: the interface to bind (loopback by default; any other needs ``token``).
         port: the port; OpenAPI at ``/docs``.
         settings: limits and workers (default: from the environment, ``FF3D_API_*``).
+        state: the state folder (default :func:`app.state.default_state_dir`); the jobs
+            are in its ``api-<port>/jobs.sqlite3``.
+        token: required on every route but ``/health`` (:mod:`app.auth`).
+
+    Raises:
+        AuthError: a non-loopback ``host`` without a token.
+        StateError: the state folder cannot be used (or another server holds it).
     """
     import uvicorn
 
-    server = uvicorn.Server(
-        uvicorn.Config(create_api(settings), host=host, port=port, log_level="info")
-    )
-    with stopped_by_signals():
-        server.run()
+    check_bind(host, token, "ff3d api")
+    folder = lock_server_folder(state, "api", port)
+    try:
+        print(f"ff3d API: jobs kept in {folder.path / JOBS_DB}", flush=True)
+        app = create_api(settings, state_dir=folder.path, token=token)
+        server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="info"))
+        with stopped_by_signals():
+            server.run()
+    finally:
+        folder.release()

@@ -10,6 +10,7 @@ worker that dies is replaced; the plans it took down come back as clear 500 resu
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import os
 import threading
@@ -19,6 +20,7 @@ from concurrent.futures import CancelledError, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from app.api.errors import PoolFull
 from app.api.planning import ItemResult, plan_item
 from app.api.settings import PlanLimits
 from ff3d.errors import report
@@ -66,13 +68,25 @@ def _ping() -> int:
 
 
 class PlanPool:
-    """A process pool of planning workers; a worker that dies is replaced."""
+    """A process pool of planning workers; a worker that dies is replaced.
 
-    def __init__(self, workers: int, limits: PlanLimits):
+    Back-pressure: :meth:`submit_now` (``POST /plan``) admits a plan only while fewer
+    than ``workers * queue_per_worker`` plans are in the pool (running or waiting), and
+    refuses it at once otherwise (:class:`~app.api.errors.PoolFull`, with the seconds
+    after which to retry). Batches (``POST /plans``, ``POST /jobs``) take turns in one
+    lane of ``workers`` plans at a time (:meth:`batch_slot`), so that a single plan waits
+    behind at most ``workers`` batch items, however many batches run.
+    """
+
+    def __init__(self, workers: int, limits: PlanLimits, queue_per_worker: int = 8):
         self.workers = max(1, int(workers))
         self.limits = limits
+        self.max_queue = self.workers * max(1, int(queue_per_worker))
         self._lock = threading.Lock()
         self._executor: ProcessPoolExecutor | None = None
+        self._lane = threading.Semaphore(self.workers)
+        self._pending = 0  # plans submitted and not finished (both lanes)
+        self._plan_s = 0.5  # estimated time per plan in a worker, s (measured: _count)
         self.ready = False
 
     def _make(self) -> ProcessPoolExecutor:
@@ -99,17 +113,82 @@ class PlanPool:
 
     def submit(self, request: Mapping[str, Any]) -> Future[ItemResult]:
         """Plan one request in a worker; the future's result is an :class:`ItemResult`
-        (use :func:`result_of` to also turn a dead worker into one)."""
+        (use :func:`result_of` to also turn a dead worker into one). Never refused: the
+        callers bound what they submit (:meth:`submit_now`, :meth:`batch_slot`)."""
         ex = self._get()
         try:
-            return ex.submit(plan_item, request, self.limits)
+            fut = ex.submit(plan_item, request, self.limits)
         except BrokenProcessPool:
             with self._lock:
                 if self._executor is ex:
                     log.error("a planning worker died; restarting the pool")
                     ex.shutdown(wait=False, cancel_futures=True)
                     self._executor = self._make()
-            return self._get().submit(plan_item, request, self.limits)
+            fut = self._get().submit(plan_item, request, self.limits)
+        return self._count(fut)
+
+    def submit_now(self, request: Mapping[str, Any]) -> Future[ItemResult]:
+        """:meth:`submit`, if the pool has room for one more plan now.
+
+        Raises:
+            PoolFull: ``max_queue`` plans are in the pool; its ``Retry-After`` is the
+                estimated time until one has finished.
+        """
+        with self._lock:
+            pending = self._pending
+        if pending >= self.max_queue:
+            raise PoolFull(
+                [],
+                f"{pending} plans are running or waiting on {self.workers} workers; this "
+                f"server queues at most {self.max_queue} ({self.workers} workers x "
+                "FF3D_API_QUEUE_PER_WORKER)",
+                self.retry_after_s(pending - self.max_queue + 1),
+            )
+        return self.submit(request)
+
+    def _count(self, fut: Future[ItemResult]) -> Future[ItemResult]:
+        """Count ``fut`` as pending until it is done, and learn the time per plan from
+        it: its latency over the number of plans that were ahead of it, per worker."""
+        t0 = time.monotonic()
+        with self._lock:
+            ahead = self._pending
+            self._pending += 1
+
+        def done(f: Future[ItemResult]) -> None:
+            latency = time.monotonic() - t0
+            with self._lock:
+                self._pending -= 1
+                if not f.cancelled():
+                    one = latency / (ahead / self.workers + 1.0)
+                    self._plan_s += 0.2 * (one - self._plan_s)
+
+        fut.add_done_callback(done)
+        return fut
+
+    @property
+    def pending(self) -> int:
+        """Plans submitted and not finished yet."""
+        with self._lock:
+            return self._pending
+
+    def retry_after_s(self, plans: int) -> int:
+        """Whole seconds (1..600) in which the workers plan ``plans`` more plans, at the
+        measured time per plan (the ``Retry-After`` of a refusal)."""
+        with self._lock:
+            per_plan = self._plan_s
+        return int(min(600, max(1, math.ceil(per_plan * max(1, plans) / self.workers))))
+
+    def batch_slot(self, cancelled: threading.Event) -> bool:
+        """Wait for a turn in the batch lane (at most ``workers`` batch items run at
+        once); False, without a turn, once ``cancelled`` is set. Give it back with
+        :meth:`end_batch_slot` when the item is done."""
+        while not cancelled.is_set():
+            if self._lane.acquire(timeout=0.25):
+                return True
+        return False
+
+    def end_batch_slot(self) -> None:
+        self._lane.release()
 
     def shutdown(self) -> None:
         with self._lock:

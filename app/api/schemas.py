@@ -293,7 +293,9 @@ class BatchResponse(BaseModel):
     items: list[BatchItem] = Field(description="in request order")
 
 
-JobState = Literal["queued", "running", "done", "cancelled"]
+#: ``interrupted``: the server stopped before the job finished (``message`` says what
+#: was kept); ``done``, ``cancelled`` and ``interrupted`` are final.
+JobState = Literal["queued", "running", "done", "cancelled", "interrupted"]
 
 
 class JobStatus(BaseModel):
@@ -309,6 +311,7 @@ class JobStatus(BaseModel):
     started_at: float | None
     finished_at: float | None
     elapsed_s: float | None
+    message: str | None = Field(None, description="why an interrupted job stopped")
 
 
 # ---------------------------------------------------------------------------------------

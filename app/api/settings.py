@@ -18,6 +18,11 @@ ENV_VARS = {
     "max_body_bytes": "FF3D_API_MAX_BODY_BYTES",
     "workers": "FF3D_API_WORKERS",
     "max_jobs": "FF3D_API_MAX_JOBS",
+    "queue_per_worker": "FF3D_API_QUEUE_PER_WORKER",
+    "max_batches": "FF3D_API_MAX_BATCHES",
+    "job_ttl_s": "FF3D_API_JOB_TTL_S",
+    "keep_jobs": "FF3D_API_KEEP_JOBS",
+    "keep_bytes": "FF3D_API_KEEP_BYTES",
 }
 
 
@@ -48,7 +53,13 @@ class ApiSettings:
         max_batch: plans per ``POST /plans`` or ``POST /jobs``.
         max_body_bytes: request body size, bytes (inline meshes count, as base64).
         workers: planning processes (default: every core).
-        max_jobs: jobs kept (queued, running or finished); the oldest finished go first.
+        max_jobs: jobs queued or running at once (``POST /jobs`` beyond: 429).
+        queue_per_worker: plans admitted per worker, running or waiting (``POST /plan``
+            beyond ``workers * queue_per_worker``: 429 with ``Retry-After``).
+        max_batches: ``POST /plans`` answered at once (beyond: 429 with ``Retry-After``).
+        job_ttl_s: a finished job's results are kept this long after it finished, s.
+        keep_jobs: finished jobs kept at most (the oldest go first).
+        keep_bytes: bytes of finished jobs' results kept at most (the oldest go first).
     """
 
     max_steps: int = PlanLimits.max_steps
@@ -58,6 +69,11 @@ class ApiSettings:
     max_body_bytes: int = 16 * 1024 * 1024
     workers: int = dataclasses.field(default_factory=lambda: os.cpu_count() or 1)
     max_jobs: int = 64
+    queue_per_worker: int = 8
+    max_batches: int = 8
+    job_ttl_s: int = 7 * 24 * 3600
+    keep_jobs: int = 1000
+    keep_bytes: int = 1024**3
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

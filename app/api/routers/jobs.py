@@ -1,8 +1,10 @@
 """``/jobs``: a batch in the background (``POST``), its status and progress (``GET``),
-its results once finished (``GET .../result``) and cancel (``DELETE``)."""
+its results once finished (``GET .../result``) and cancel (``DELETE``). Jobs and their
+results are in the jobs database (:mod:`app.api.jobs`): they outlive the server."""
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Response
@@ -26,7 +28,7 @@ from app.api.examples import (
     response_example,
 )
 from app.api.jobs import batch_items
-from app.api.schemas import BatchRequest, BatchResponse, JobStatus, batch_json
+from app.api.schemas import BatchRequest, BatchResponse, JobStatus
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], responses=error_responses(ApiError))
 
@@ -46,7 +48,8 @@ async def post_job(
     jobs: JobsDep,
     settings: SettingsDep,
 ) -> dict[str, Any]:
-    return jobs.create(batch_items(body.items, settings.max_batch)).status()
+    items = batch_items(body.items, settings.max_batch)
+    return (await asyncio.to_thread(jobs.create, items)).status()
 
 
 @router.get(
@@ -68,14 +71,17 @@ async def get_job_status(job: JobDep) -> dict[str, Any]:
         **error_responses(NotFoundError, NotFinished),
     },
 )
-async def get_job_result(job: JobDep) -> Response:
+async def get_job_result(job: JobDep, jobs: JobsDep) -> Response:
     if not job.is_finished:
         raise NotFinished(
             ["path", "job_id"],
             f"job {job.id} is {job.state} ({job.done} of {job.total} done); poll "
-            f"GET /jobs/{job.id} until its status is done or cancelled",
+            f"GET /jobs/{job.id} until its status is done, cancelled or interrupted",
         )
-    return Response(batch_json(job.results), media_type="application/json")
+    body = await asyncio.to_thread(jobs.result_json, job.id)
+    if body is None:
+        raise NotFoundError(["path", "job_id"], f"job {job.id} just expired ({jobs.expiry})")
+    return Response(body, media_type="application/json")
 
 
 @router.delete(

@@ -9,13 +9,14 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Response
 
-from app.api.deps import PoolDep, SettingsDep
+from app.api.deps import BatchesDep, PoolDep, SettingsDep
 from app.api.errors import (
     ApiError,
     BodyTooLarge,
     Cancelled,
     InvalidInput,
     NotFoundError,
+    Overloaded,
     PathRefused,
     error_responses,
 )
@@ -27,7 +28,7 @@ from app.api.examples import (
     PLAN_EXAMPLES,
     response_example,
 )
-from app.api.jobs import BatchRun, batch_items
+from app.api.jobs import batch_items
 from app.api.pool import result_of
 from app.api.schemas import (
     BatchRequest,
@@ -64,12 +65,15 @@ _PLAN_200 = {
     "/plan",
     summary="Plan one path: the plan JSON (ff3d-plan/1) or its summary",
     response_model=PlanResponse | PlanSummaryResponse,
-    responses={200: _PLAN_200, **error_responses(PathRefused, NotFoundError, Cancelled)},
+    responses={
+        200: _PLAN_200,
+        **error_responses(PathRefused, NotFoundError, Overloaded, Cancelled),
+    },
 )
 async def post_plan(
     body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)], pool: PoolDep
 ) -> Response:
-    fut = pool.submit(body.as_item())
+    fut = pool.submit_now(body.as_item())  # or 429 with Retry-After: the pool is full
     try:
         await asyncio.wrap_future(fut)
     except asyncio.CancelledError:  # the client went away
@@ -87,14 +91,14 @@ async def post_plan(
     "/plans",
     summary="Plan a batch in parallel; results in request order, each item on its own",
     response_model=BatchResponse,
-    responses=response_example(EXAMPLE_BATCH_RESPONSE),
+    responses={**response_example(EXAMPLE_BATCH_RESPONSE), **error_responses(Overloaded)},
 )
 async def post_plans(
     body: Annotated[BatchRequest, Body(openapi_examples=BATCH_EXAMPLES)],
-    pool: PoolDep,
+    batches: BatchesDep,
     settings: SettingsDep,
 ) -> Response:
-    run = BatchRun(pool, batch_items(body.items, settings.max_batch)).start()
+    run = batches.start(batch_items(body.items, settings.max_batch))  # or 429, Retry-After
     try:
         await asyncio.wrap_future(run.finished)
     except asyncio.CancelledError:  # the client went away

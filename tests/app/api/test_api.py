@@ -688,13 +688,14 @@ def test_job_store_is_bounded(limited: TestClient) -> None:
     b = limited.post("/jobs", json=long).json()["id"]
     r = limited.post("/jobs", json=long)
     assert r.status_code == 429 and "FF3D_API_MAX_JOBS" in detail(r)[0]["msg"]
+    assert detail(r)[0]["type"] == "too_many_jobs" and int(r.headers["retry-after"]) >= 1
     for job in (a, b):
         limited.delete(f"/jobs/{job}")
         wait_finished(limited, job)
     c = limited.post("/jobs", json={"items": [{"scene": SCENE, "summary_only": True}]})
-    assert c.status_code == 202
-    assert limited.get(f"/jobs/{a}").status_code == 404  # the oldest finished made room
-    assert limited.get(f"/jobs/{b}").status_code == 200
+    assert c.status_code == 202  # finished jobs make room for running ones...
+    for job in (a, b):  # ...and stay retrievable (expiry: tests/app/api/test_jobs_persist.py)
+        assert limited.get(f"/jobs/{job}").json()["status"] == "cancelled"
     wait_finished(limited, c.json()["id"])
 
 
