@@ -7,9 +7,10 @@
     ff3d export-scene SCENE OUT.glb
     ff3d scenes
     ff3d check SCENE
-    ff3d app [--scene SCENE] [--host 127.0.0.1] [--port 8080]
-    ff3d api [--host 127.0.0.1] [--port 8000]
+    ff3d app [--scene SCENE] [--host 127.0.0.1] [--port 8080] [--state DIR] [--token T]
+    ff3d api [--host 127.0.0.1] [--port 8000] [--state DIR] [--token T]
     ff3d serve [--host 127.0.0.1] [--api-port 8000] [--app-port 8080] [--scene SCENE]
+               [--state DIR] [--token T]
     ff3d bench [--quick] [--json OUT.json]
 
 SCENE is a scene file or the name of one in ``scenes/``. Exit codes: 0 done (a plan that
@@ -158,25 +159,42 @@ def _check_scene_arg(arg: str) -> None:
     read_scene(arg)  # bad input exits 2 before a server starts
 
 
-def cmd_app(args: argparse.Namespace) -> int:
-    from app.viewer import run_app
+def _token(args: argparse.Namespace) -> str | None:
+    from app.auth import resolve_token
 
+    return resolve_token(args.token)
+
+
+def cmd_app(args: argparse.Namespace) -> int:
+    from app.serve import run_app_server
+
+    token = _token(args)
     _check_scene_arg(args.scene)
-    return run_app(scene=args.scene, host=args.host, port=args.port)
+    return run_app_server(
+        scene=args.scene, host=args.host, port=args.port, token=token, state=args.state
+    )
 
 
 def cmd_api(args: argparse.Namespace) -> int:
     from app.api import run_api
 
-    run_api(host=args.host, port=args.port)
+    run_api(host=args.host, port=args.port, state=args.state, token=_token(args))
     return EXIT_OK
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     from app.serve import run_serve
 
+    token = _token(args)
     _check_scene_arg(args.scene)
-    run_serve(host=args.host, api_port=args.api_port, app_port=args.app_port, scene=args.scene)
+    run_serve(
+        host=args.host,
+        api_port=args.api_port,
+        app_port=args.app_port,
+        scene=args.scene,
+        token=token,
+        state=args.state,
+    )
     return EXIT_OK
 
 
@@ -198,6 +216,26 @@ def _port(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {port}")
     return port
+
+
+def _server_options(p: argparse.ArgumentParser, keeps: str) -> None:
+    """``--state`` and ``--token``, the same for every server."""
+    from app.auth import TOKEN_ENV
+    from app.state import STATE_ENV, default_state_dir
+
+    p.add_argument(
+        "--state",
+        metavar="DIR",
+        default=None,
+        help=f"the state folder: {keeps} (default: ${STATE_ENV}, else {default_state_dir()})",
+    )
+    p.add_argument(
+        "--token",
+        default=None,
+        help=f"require this token (default: ${TOKEN_ENV}); needed to listen on any address "
+        "but loopback. The API then needs 'Authorization: Bearer TOKEN' (all but /health), "
+        "the app its printed ?token= link",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -241,11 +279,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
     p.add_argument("--port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
+    _server_options(p, "the editing session is saved in its app-PORT/ folder")
     p.set_defaults(func=cmd_app)
 
     p = sub.add_parser("api", help="the REST API")
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
     p.add_argument("--port", type=_port, default=DEFAULT_API_PORT, help="default: %(default)s")
+    _server_options(p, "jobs and their results are kept in its api-PORT/jobs.sqlite3")
     p.set_defaults(func=cmd_api)
 
     p = sub.add_parser("serve", help="the browser app and the REST API together")
@@ -253,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--api-port", type=_port, default=DEFAULT_API_PORT, help="default: %(default)s")
     p.add_argument("--app-port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
     p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
+    _server_options(p, "the app's session in app-PORT/, the API's jobs in api-PORT/")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("bench", help="time the planner on the scenes")

@@ -1,16 +1,130 @@
-"""``ff3d serve``: the browser app and the REST API in one process.
+"""The servers as the command line starts them: ``ff3d app`` (:func:`run_app_server`)
+and ``ff3d serve``, the browser app and the REST API in one process (:func:`run_serve`).
 
-The viser app runs in its own threads (:func:`app.viewer.start_app`); uvicorn serves the
-API on the main thread, so Ctrl-C (SIGINT) or SIGTERM shuts uvicorn down gracefully
-(workers stopped, jobs cancelled) and the app is stopped after it. Planning for the API
-runs in worker processes, so neither server waits on the other.
+Both go through the same rules: the bind rule and the token (:mod:`app.auth`: a
+non-loopback address needs a token; with a token, the app sits behind the
+authenticating proxy of :mod:`app.proxy` and the API requires the bearer header), and
+the state folder (:mod:`app.state`, locked per server and printed at start).
+
+In ``ff3d serve`` the viser app runs in its own threads; uvicorn serves the API on the
+main thread, so Ctrl-C (SIGINT) or SIGTERM shuts uvicorn down gracefully (workers
+stopped, jobs interrupted) and the app is stopped after it. Planning for the API runs in
+worker processes, so neither server waits on the other.
 """
 
 from __future__ import annotations
 
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
 from app.api import ApiSettings, create_api
+from app.auth import check_bind
 from app.defaults import DEFAULT_API_PORT, DEFAULT_APP_PORT, DEFAULT_HOST
+from app.proxy import AuthProxy
 from app.signals import stopped_by_signals
+from app.state import ServerFolder, lock_server_folder
+from app.viewer import AppHandle, start_app
+
+StatePath = str | os.PathLike[str] | None
+
+
+@dataclass
+class GuardedApp:
+    """The browser app as a server runs it: the app, the proxy in front of it when it
+    has a token, and its locked folder in the state folder.
+
+    Attributes:
+        handle: the running app (viser, session).
+        proxy: the authenticating proxy on the public address, or None (no token: viser
+            itself listens there).
+        folder: the app's folder in the state folder.
+    """
+
+    handle: AppHandle
+    proxy: AuthProxy | None
+    folder: ServerFolder
+    host: str
+    token: str | None
+
+    @property
+    def port(self) -> int:
+        return self.proxy.port if self.proxy is not None else self.handle.server.get_port()
+
+    @property
+    def url(self) -> str:
+        """What to open in a browser (with the token link, when there is one)."""
+        base = f"http://{self.host}:{self.port}/"
+        return base if self.token is None else f"{base}?token={self.token}"
+
+    def stop(self) -> None:
+        if self.proxy is not None:
+            self.proxy.stop()
+        self.handle.stop()
+        self.folder.release()
+
+
+def start_guarded_app(
+    scene: str | None = None,
+    host: str = DEFAULT_HOST,
+    port: int = DEFAULT_APP_PORT,
+    *,
+    token: str | None = None,
+    state: StatePath = None,
+) -> GuardedApp:
+    """Start the app (non-blocking) the way ``ff3d app`` serves it.
+
+    Raises:
+        AuthError: a non-loopback ``host`` without a token.
+        StateError: the state folder cannot be used, or another app holds its folder.
+        OSError: the proxy cannot listen on ``host:port``.
+    """
+    check_bind(host, token, "ff3d app")
+    folder = lock_server_folder(state, "app", port)
+    handle: AppHandle | None = None
+    proxy: AuthProxy | None = None
+    try:
+        if token is None:
+            handle = start_app(scene, host=host, port=port)
+        else:
+            handle = start_app(scene, host=DEFAULT_HOST, port=0)
+            proxy = AuthProxy(host, port, handle.server.get_port(), token).start()
+    except BaseException:
+        if handle is not None:
+            handle.stop()
+        folder.release()
+        raise
+    return GuardedApp(handle=handle, proxy=proxy, folder=folder, host=host, token=token)
+
+
+def _announce(app: GuardedApp) -> None:
+    print(
+        f"ff3d app: {app.url}  (scene {app.handle.session.scene.name!r}; state in "
+        f"{app.folder.path}; Ctrl-C stops)",
+        flush=True,
+    )
+
+
+def run_app_server(
+    scene: str | None = None,
+    host: str = DEFAULT_HOST,
+    port: int = DEFAULT_APP_PORT,
+    *,
+    token: str | None = None,
+    state: StatePath = None,
+) -> int:
+    """``ff3d app``: serve the app until SIGINT or SIGTERM; prints the URL to open."""
+    app = start_guarded_app(scene, host, port, token=token, state=state)
+    try:
+        _announce(app)
+        with stopped_by_signals():
+            while True:
+                time.sleep(3600)
+    finally:
+        app.stop()
+        print("ff3d app: stopped", flush=True)
+    return 0
 
 
 def run_serve(
@@ -19,30 +133,45 @@ def run_serve(
     app_port: int = DEFAULT_APP_PORT,
     scene: str | None = None,
     settings: ApiSettings | None = None,
+    *,
+    token: str | None = None,
+    state: StatePath = None,
 ) -> None:
     """Serve the browser app on ``app_port`` and the API on ``api_port`` until SIGINT or
-    SIGTERM; both bind to ``host`` (loopback by default). Blocking.
+    SIGTERM; both bind to ``host`` (loopback by default; any other needs ``token``).
+    Blocking.
 
     Args:
         host: the interface both servers bind to.
         api_port: the REST API (OpenAPI at ``/docs``).
-        app_port: the browser app (viser moves to the next free port if it is taken; the
-            URL printed is the one it got).
+        app_port: the browser app (without a token viser moves to the next free port if
+            it is taken; the URL printed is the one it got).
         scene: the scene the app opens (a name in ``scenes/`` or a file).
         settings: the API's limits (default: from the environment, ``FF3D_API_*``).
+        token: required by both (:mod:`app.auth`).
+        state: the state folder (default :func:`app.state.default_state_dir`).
     """
     import uvicorn
 
-    from app.viewer import start_app
-
-    api = create_api(settings)
-    handle = start_app(scene=scene, host=host, port=app_port)
+    check_bind(host, token, "ff3d serve")
+    api_folder = lock_server_folder(state, "api", api_port)
     try:
-        print(f"ff3d app: {handle.url}", flush=True)
-        print(f"ff3d API: http://{host}:{api_port} (OpenAPI: /docs)", flush=True)
+        api = create_api(settings, state_dir=api_folder.path, token=token)
+        app = start_guarded_app(scene, host, app_port, token=token, state=state)
+    except BaseException:
+        api_folder.release()
+        raise
+    try:
+        _announce(app)
+        print(
+            f"ff3d API: http://{host}:{api_port} (OpenAPI: /docs; jobs kept in "
+            f"{Path(api_folder.path)})",
+            flush=True,
+        )
         server = uvicorn.Server(uvicorn.Config(api, host=host, port=api_port, log_level="info"))
         with stopped_by_signals():
             server.run()
     finally:
-        handle.stop()
+        app.stop()
+        api_folder.release()
         print("ff3d serve: stopped", flush=True)

@@ -343,17 +343,18 @@ def _fake(monkeypatch: pytest.MonkeyPatch, module: str, attr: str) -> list[dict[
 
 
 def test_app_defaults(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    calls = _fake(monkeypatch, "app.viewer", "run_app")
+    calls = _fake(monkeypatch, "app.serve", "run_app_server")
     assert main(["app"]) == 0
-    assert calls == [{"scene": "case1_ceiling", "host": "127.0.0.1", "port": 8080}]
+    none = {"token": None, "state": None}
+    assert calls == [{"scene": "case1_ceiling", "host": "127.0.0.1", "port": 8080, **none}]
     assert main(["app", "--scene", str(CASE1), "--host", "0.0.0.0", "--port", "9001"]) == 0
-    assert calls[1] == {"scene": str(CASE1), "host": "0.0.0.0", "port": 9001}
+    assert calls[1] == {"scene": str(CASE1), "host": "0.0.0.0", "port": 9001, **none}
 
 
 def test_app_refuses_a_bad_scene_before_starting(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    calls = _fake(monkeypatch, "app.viewer", "run_app")
+    calls = _fake(monkeypatch, "app.serve", "run_app_server")
     bad = _scene_doc()
     bad["planner"]["dt_s"] = -1.0
     rc, _, err = _run(capsys, "app", "--scene", str(_write(tmp_path, bad)))
@@ -365,10 +366,11 @@ def test_api_serve_bench_arguments(monkeypatch: pytest.MonkeyPatch) -> None:
     serve = _fake(monkeypatch, "app.serve", "run_serve")
     bench = _fake(monkeypatch, "app.bench", "main")
     assert main(["api"]) == 0
-    assert api == [{"host": "127.0.0.1", "port": 8000}]
+    none = {"token": None, "state": None}
+    assert api == [{"host": "127.0.0.1", "port": 8000, **none}]
     assert main(["serve"]) == 0
     assert serve == [
-        {"host": "127.0.0.1", "api_port": 8000, "app_port": 8080, "scene": "case1_ceiling"}
+        {"host": "127.0.0.1", "api_port": 8000, "app_port": 8080, "scene": "case1_ceiling", **none}
     ]
     assert (
         main(["serve", "--api-port", "7000", "--app-port", "7001", "--scene", "case1_ceiling"]) == 0
