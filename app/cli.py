@@ -12,6 +12,7 @@
     ff3d serve [--host 127.0.0.1] [--api-port 8000] [--app-port 8080] [--scene SCENE]
                [--state DIR] [--token T]
     ff3d bench [--quick] [--json OUT.json]
+    ff3d sweep SWEEP.yaml [--out DIR] [--address ADDR] [--local-pool] [--cores N]
 
 SCENE is a scene file or the name of one in ``scenes/``. Exit codes: 0 done (a plan that
 completed, even with collisions, which are reported), 1 a plan stopped by an IK failure,
@@ -178,6 +179,7 @@ def cmd_app(args: argparse.Namespace) -> int:
 def cmd_api(args: argparse.Namespace) -> int:
     from app.api import run_api
 
+    _ray_env(args)
     run_api(host=args.host, port=args.port, state=args.state, token=_token(args))
     return EXIT_OK
 
@@ -187,6 +189,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     token = _token(args)
     _check_scene_arg(args.scene)
+    _ray_env(args)
     run_serve(
         host=args.host,
         api_port=args.api_port,
@@ -196,6 +199,37 @@ def cmd_serve(args: argparse.Namespace) -> int:
         state=args.state,
     )
     return EXIT_OK
+
+
+def _ray_env(args: argparse.Namespace) -> None:
+    """``--ray ADDR``: the API's ``POST /sweeps`` run on that Ray cluster
+    (``local``: Ray on this machine) instead of the API's planning pool."""
+    if getattr(args, "ray", None):
+        from app.api.routers.sweeps import RAY_ENV
+
+        os.environ[RAY_ENV] = args.ray
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from app.sweep.command import SweepOptions, default_out, run_command
+
+    if args.cores is not None and args.cores < 1:
+        raise CLIError(f"--cores must be at least 1, got {args.cores}")
+    out = Path(args.out) if args.out else default_out(Path(args.sweep))
+    try:
+        return run_command(
+            SweepOptions(
+                Path(args.sweep),
+                out,
+                address=args.address,
+                local_pool=args.local_pool,
+                cores=args.cores,
+            )
+        )
+    except OSError as e:
+        raise CLIError(f"cannot write {e.filename or out}: {e.strerror or e}") from None
+    except RuntimeError as e:  # --address without Ray, or Ray that cannot start
+        raise CLIError(str(e)) from None
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -235,6 +269,16 @@ def _server_options(p: argparse.ArgumentParser, keeps: str) -> None:
         help=f"require this token (default: ${TOKEN_ENV}); needed to listen on any address "
         "but loopback. The API then needs 'Authorization: Bearer TOKEN' (all but /health), "
         "the app its printed ?token= link",
+    )
+
+
+def _ray_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--ray",
+        metavar="ADDR",
+        default=None,
+        help="run POST /sweeps on this Ray cluster ('local': Ray on this machine; "
+        "default: the API's planning pool)",
     )
 
 
@@ -286,6 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
     p.add_argument("--port", type=_port, default=DEFAULT_API_PORT, help="default: %(default)s")
     _server_options(p, "jobs and their results are kept in its api-PORT/jobs.sqlite3")
+    _ray_option(p)
     p.set_defaults(func=cmd_api)
 
     p = sub.add_parser("serve", help="the browser app and the REST API together")
@@ -294,12 +339,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--app-port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
     p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
     _server_options(p, "the app's session in app-PORT/, the API's jobs in api-PORT/")
+    _ray_option(p)
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("bench", help="time the planner on the scenes")
     p.add_argument("--quick", action="store_true", help="a short run")
     p.add_argument("--json", metavar="OUT.json", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("sweep", help="plan a grid or random sample of scene parameters")
+    p.add_argument("sweep", metavar="SWEEP.yaml", help="the sweep file (docs/sweeps.md)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="results.csv, results.parquet, summary.png, best.md "
+        "(default: sweeps/<the file's name>)",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="join this running Ray cluster (default: Ray on this machine)",
+    )
+    p.add_argument(
+        "--local-pool", action="store_true", help="plan in a local process pool, not Ray"
+    )
+    p.add_argument("--cores", type=int, metavar="N", help="CPUs to use here (default: all)")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

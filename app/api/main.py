@@ -24,7 +24,7 @@ from app.api.errors import error_body, install_handlers
 from app.api.job_db import JobDB
 from app.api.jobs import BatchGate, JobStore
 from app.api.pool import PlanPool
-from app.api.routers import data, jobs, plan
+from app.api.routers import data, jobs, plan, sweeps
 from app.api.settings import ENV_VARS, ApiSettings
 from app.auth import UNAUTHORIZED, TokenAuth, check_bind
 from app.defaults import DEFAULT_API_PORT, DEFAULT_HOST
@@ -169,7 +169,7 @@ def create_api(
             allow_headers=["Authorization", "Content-Type"],
         )
     install_handlers(app)
-    for r in (data.router, plan.router, jobs.router):
+    for r in (data.router, plan.router, jobs.router, sweeps.router):
         app.include_router(r)
     return app
 
