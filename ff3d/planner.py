@@ -74,6 +74,8 @@ def _ik_failure(prep: PreparedPlan, step: int, error: IKError, s_k: float) -> IK
     s_wp = path.s[path.waypoint_vertex]
     i = int(np.clip(np.searchsorted(s_wp, s_k, side="right") - 1, 0, len(s_wp) - 2))
     where = f"on path.waypoints[{i}] -> [{i + 1}], {s_k - s_wp[i]:.3f} m after [{i}]"
+    if path.coverage is not None:  # its waypoints are the passes' corners
+        where = path.where(s_k)
     return IKFailure(
         step=step,
         time_s=step * dt,

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ff3d.coat import Coat, compute_coat
 from ff3d.ik import IKSolver
 from ff3d.path import PlannedPath
 from ff3d.robot import Robot
@@ -229,6 +230,30 @@ class Trajectory:
     def force_magnitude(self) -> FloatArray:
         return np.linalg.norm(self.force, axis=-1)
 
+    @functools.cached_property
+    def spray_on(self) -> NDArray[np.bool_]:
+        """(T,) whether the spray is on at each step (always along a waypoint path); it
+        stays on from step k to k+1 if it is on at step k."""
+        return self.path.spray_at(self.s)
+
+    @functools.cached_property
+    def coat(self) -> Coat | None:
+        """The coat this plan lays on its coverage region (:mod:`ff3d.coat`), from the
+        stream's actual pose at every step; None for a waypoint path."""
+        if self.path.coverage is None:
+            return None
+        return compute_coat(
+            self.path.coverage,
+            self.scene.spray,
+            self.scene.stream.length_m,
+            self.scene.planner.dt_s,
+            self.spot,
+            self.nozzle,
+            self.R_stream,
+            self.R_planned,
+            self.spray_on,
+        )
+
     def nozzle_speed(self) -> FloatArray:
         """End-effector (nozzle) speed per step, m/s (the paper's Figs 8 and 11); 0 at step 0."""
         v = np.zeros(self.n_steps)
@@ -300,6 +325,8 @@ class Trajectory:
                     "joint_speed_violations": None,
                 }
             )
+        if self.coat is not None:  # a coverage path: the coat's numbers (its map aside)
+            out["coat"] = self.coat.statistics
         return out
 
 

@@ -25,16 +25,21 @@ from ff3d.data import resolve_inside, robot_urdf, scenes_dir
 from ff3d.errors import DataPathError, SceneError
 from ff3d.robot import load_robot
 from ff3d.scene.model import (
+    BOX_FACES,
+    COVERAGE_PATTERNS,
+    CYLINDER_FACES,
     FORMAT,
     MAX_WAYPOINTS,
     MESH_FORMATS,
     MM,
+    CoverageSpec,
     FieldConfig,
     ObstacleSpec,
     PathSpec,
     PlannerConfig,
     RobotSetup,
     Scene,
+    SprayConfig,
     StreamConfig,
     Waypoint,
     paper_fields,
@@ -369,6 +374,8 @@ def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
     planner = PlannerConfig(**p.params(group("planner")))
     p.done()
 
+    spray = _parse_spray(d.sub("spray"))
+
     if d.has("fields"):
         raw = d.raw("fields")
         if not isinstance(raw, list) or not raw:
@@ -405,6 +412,7 @@ def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
         fields=fields,
         obstacles=obstacles,
         path=path,
+        spray=spray,
         source=source,
         base_dir=str(base),
     )
@@ -420,6 +428,8 @@ def _parse_path(d: _Doc, obstacles: tuple[ObstacleSpec, ...]) -> PathSpec:
             "surface",
             f"{surface!r} is not a work surface; work surfaces: {', '.join(work) or 'none (set work_surface: true on an obstacle)'}",
         )
+    if d.has("coverage"):
+        return _parse_coverage_path(d, next(o for o in obstacles if o.name == surface))
     raw = d.raw("waypoints")
     if not isinstance(raw, list) or len(raw) < 2:
         d.fail(
@@ -454,6 +464,146 @@ def _parse_path(d: _Doc, obstacles: tuple[ObstacleSpec, ...]) -> PathSpec:
     )
     d.done()
     return spec
+
+
+def _parse_spray(s: _Doc) -> SprayConfig:
+    spray = SprayConfig(**s.params(group("spray")))
+    problem = spray.problem()
+    if problem is not None:
+        s.fail(*problem)
+    s.done()
+    return spray
+
+
+#: Keys of a waypoint path that a coverage path refuses, and why.
+_NOT_WITH_COVERAGE = {
+    "waypoints": "give either waypoints or coverage, not both",
+    "follow_surface": "a coverage path always follows its surface (remove follow_surface)",
+    "roll_reference": "a coverage path holds the tool x axis across its passes "
+    "(remove roll_reference)",
+}
+
+
+def _parse_coverage_path(d: _Doc, surface: ObstacleSpec) -> PathSpec:
+    for key, why in _NOT_WITH_COVERAGE.items():
+        if d.has(key):
+            d.fail(key, why)
+    spec = PathSpec(
+        surface=surface.name,
+        spacing_m=d.number("spacing_m", 5 * MM, lo=0.1 * MM, hi=1.0),
+        coverage=_parse_coverage(d.sub("coverage"), surface),
+    )
+    d.done()
+    return spec
+
+
+def _auto_or_number(c: _Doc, key: str, *, lo: float, hi: float, lo_open: bool) -> float | None:
+    """``auto`` (None) or a number in its range."""
+    if c.data.get(key) == "auto":
+        c.used.add(key)
+        return None
+    return c.number(key, lo=lo, hi=hi, lo_open=lo_open) if c.has(key) else c.raw(key, None)
+
+
+def _parse_coverage(c: _Doc, surface: ObstacleSpec) -> CoverageSpec:
+    """``path.coverage``; what needs the geometry (points on the surface, triangle
+    indices in range) is checked when the path is built (:mod:`ff3d.coverage`)."""
+    kinds = [k for k in ("region", "face", "faces") if c.has(k)]
+    if len(kinds) != 1:
+        c.fail(
+            "",
+            "give exactly one of region (a polygon of points on the surface), face (a "
+            f"whole face of a primitive) or faces (triangle indices); got {kinds or 'none'}",
+        )
+    kw: dict[str, Any] = {}
+    if kinds == ["region"]:
+        kw["region"] = _coverage_region(c)
+    elif kinds == ["face"]:
+        names = {"box": BOX_FACES, "cylinder": CYLINDER_FACES}.get(surface.shape)
+        if names is None:
+            c.fail("face", f"a {surface.shape} has no named faces; give region or faces")
+        kw["face"] = c.string("face", choices=names)
+    else:
+        kw["faces"] = _coverage_faces(c)
+    if c.has("direction") and c.has("angle_rad"):
+        c.fail("angle_rad", "give either direction or angle_rad, not both")
+    if isinstance(c.data.get("direction"), str):
+        if surface.shape != "cylinder":
+            c.fail("direction", "along or around: only on a cylinder; give a vector")
+        kw["direction"] = c.string("direction", choices=("along", "around"))
+    elif c.has("direction"):
+        kw["direction"] = c.vector("direction", 3, unit=True)
+    if c.has("angle_rad"):
+        kw["angle_rad"] = c.number("angle_rad", lo=-2 * math.pi, hi=2 * math.pi)
+    kw["spacing_m"] = _auto_or_number(c, "spacing_m", lo=0.1 * MM, hi=10.0, lo_open=False)
+    if isinstance(c.data.get("overspray_m"), list):
+        kw["overspray_m"] = c.vector("overspray_m", 2)
+        for i, x in enumerate(kw["overspray_m"]):
+            if not 0 <= x <= 10:
+                c.fail(f"overspray_m[{i}]", f"must be in [0, 10] m, got {x:g}")
+    else:
+        x = _auto_or_number(c, "overspray_m", lo=0.0, hi=10.0, lo_open=False)
+        kw["overspray_m"] = None if x is None else (x, x)
+    if c.has("start"):
+        kw["start"] = c.vector("start", 3)
+    kw["pattern"] = c.string("pattern", "raster", choices=COVERAGE_PATTERNS)
+    kw["edge_pass"] = c.boolean("edge_pass", False)
+    c.done()
+    return CoverageSpec(**kw)
+
+
+def _coverage_region(c: _Doc) -> tuple[tuple[float, ...], ...]:
+    raw = c.raw("region")
+    if not isinstance(raw, list) or len(raw) < 3:
+        c.fail("region", f"a polygon needs at least 3 points, got {raw!r}")
+    if len(raw) > MAX_WAYPOINTS:
+        c.fail("region", f"at most {MAX_WAYPOINTS} points, got {len(raw)}")
+    pts = [_vector(x, 3, c.path(f"region[{i}]"), c.source) for i, x in enumerate(raw)]
+    for i, p in enumerate(pts):
+        if math.dist(p, pts[i - 1]) < 1e-6:
+            what = "the previous point" if i else "the last point (the polygon closes itself)"
+            c.fail(f"region[{i}]", f"repeats {what}")
+    return tuple(pts)
+
+
+def _coverage_faces(c: _Doc) -> tuple[int, ...]:
+    raw = c.raw("faces")
+    if not isinstance(raw, list) or not raw:
+        c.fail("faces", f"expected a non-empty list of triangle indices, got {raw!r}")
+    seen: set[int] = set()
+    for i, x in enumerate(raw):
+        if isinstance(x, bool) or not isinstance(x, int) or x < 0:
+            c.fail(f"faces[{i}]", f"expected a triangle index (an integer >= 0), got {x!r}")
+        if x in seen:
+            c.fail(f"faces[{i}]", f"triangle {x} is listed twice")
+        seen.add(x)
+    return tuple(raw)
+
+
+def _coverage_doc(coverage: CoverageSpec) -> dict[str, Any]:
+    """``path.coverage`` as :func:`_parse_coverage` reads it."""
+    d: dict[str, Any] = {}
+    if coverage.region:
+        d["region"] = [list(p) for p in coverage.region]
+    elif coverage.face is not None:
+        d["face"] = coverage.face
+    else:
+        d["faces"] = list(coverage.faces)
+    if coverage.direction is not None:
+        d["direction"] = (
+            coverage.direction
+            if isinstance(coverage.direction, str)
+            else list(coverage.direction)
+        )
+    if coverage.angle_rad is not None:
+        d["angle_rad"] = coverage.angle_rad
+    d["spacing_m"] = "auto" if coverage.spacing_m is None else coverage.spacing_m
+    d["overspray_m"] = "auto" if coverage.overspray_m is None else list(coverage.overspray_m)
+    if coverage.start is not None:
+        d["start"] = list(coverage.start)
+    d["pattern"] = coverage.pattern
+    d["edge_pass"] = coverage.edge_pass
+    return d
 
 
 def _check_fields_against_robot(scene: Scene) -> None:
@@ -532,6 +682,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         },
         "stream": {p.key: getattr(scene.stream, p.key) for p in group("stream")},
         "planner": {p.key: getattr(scene.planner, p.key) for p in group("planner")},
+        "spray": {p.key: getattr(scene.spray, p.key) for p in group("spray")},
         "fields": [
             {
                 "name": f.name,
@@ -544,7 +695,13 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         ],
         "obstacles": [obstacle_doc(o) for o in scene.obstacles],
     }
-    if scene.path is not None:
+    if scene.path is not None and scene.path.coverage is not None:
+        doc["path"] = {
+            "surface": scene.path.surface,
+            "spacing_m": scene.path.spacing_m,
+            "coverage": _coverage_doc(scene.path.coverage),
+        }
+    elif scene.path is not None:
         doc["path"] = {
             "surface": scene.path.surface,
             "follow_surface": scene.path.follow_surface,

@@ -210,6 +210,104 @@ class ObstacleSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SprayConfig:
+    """The spray gun: its deposition model and the coat it should lay (docs/coverage.md).
+
+    Attributes:
+        model: ``"beta"`` (a round spray whose flux through the plane at the nominal
+            standoff is the beta profile), ``"gaussian"`` (a truncated Gaussian) or
+            ``"elliptic_beta"`` (a fan: the double-beta ellipse, its long axis along the
+            nozzle's x axis).
+        width_m: the spray's diameter (the fan's length) at the nominal standoff, which
+            is ``stream.length_m``; every model deposits nothing beyond it.
+        depth_m: ``elliptic_beta``: the fan's short diameter at the nominal standoff.
+        beta: the beta profile's exponent beta (``elliptic_beta``: beta1, along the fan).
+        beta2: ``elliptic_beta``: beta2, across the fan.
+        sigma_m: ``gaussian``: its standard deviation at the nominal standoff.
+        flow_lpm: wet paint through the gun, litres per minute.
+        solids: the paint's volume fraction of solids (dry film per wet volume).
+        transfer_efficiency: the fraction of the paint that reaches the surface.
+        target_dry_um: the dry film thickness wanted, micrometres.
+        tolerance: the accepted deviation from the target, as a fraction of it.
+    """
+
+    model: str = "beta"
+    width_m: float = 0.10
+    depth_m: float = 0.04
+    beta: float = 2.5
+    beta2: float = 2.0
+    sigma_m: float = 0.02
+    flow_lpm: float = 0.03
+    solids: float = 0.5
+    transfer_efficiency: float = 0.6
+    target_dry_um: float = 100.0
+    tolerance: float = 0.2
+
+    @property
+    def dry_rate_m3_s(self) -> float:
+        """Q = flow x solids x transfer efficiency: dry film volume per second (m^3/s)."""
+        return self.flow_lpm / 60e3 * self.solids * self.transfer_efficiency
+
+    def problem(self) -> tuple[str, str] | None:
+        """What is wrong with a spray whose parameters are each in their range, as
+        ``(key, message)``, or None."""
+        if self.model == "gaussian" and self.sigma_m > self.width_m:
+            return (
+                "sigma_m",
+                f"must be at most the spray width ({self.width_m:g} m) for the gaussian "
+                f"model (it is cut off at half the width), got {self.sigma_m:g}",
+            )
+        return None
+
+
+#: ``path.coverage.pattern``: one raster, or a second one across it.
+COVERAGE_PATTERNS = ("raster", "crosshatch")
+#: ``path.coverage.face``: the named faces of the primitives (in the obstacle's frame).
+BOX_FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
+CYLINDER_FACES = ("side", "top", "bottom")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CoverageSpec:
+    """A coverage path: raster passes over a region of the work surface (docs/coverage.md).
+
+    The region is exactly one of ``region``, ``face`` and ``faces``.
+
+    Attributes:
+        region: a polygon of points on the surface (world, m), at least 3, in order.
+        face: a whole face of a primitive: ``+x`` ... ``-z`` of a box, ``side``, ``top``
+            or ``bottom`` of a cylinder.
+        faces: indices of the surface mesh's triangles (as drawn: primitives are
+            tessellated), sliced by parallel planes.
+        direction: the passes run along this world vector (projected onto the surface),
+            or, on a cylinder's side, ``"along"`` its axis or ``"around"`` it. None with
+            ``angle_rad`` None: along the region's longest extent.
+        angle_rad: instead of ``direction``: the passes' angle in the surface from its
+            reference axis (docs/coverage.md names it per surface).
+        spacing_m: between neighbouring passes, m; None: chosen from the spray model
+            (``auto``).
+        overspray_m: how far the raster reaches past the region, spray on, (along the
+            passes, across them), m; None: half the spray width both ways, the reach at
+            which the region's edges get the full coat.
+        start: the raster starts at its corner nearest to this point (world, m); None:
+            the corner nearest to the robot's base.
+        pattern: ``raster`` or ``crosshatch`` (a second raster across the first).
+        edge_pass: a pass along the region's boundary first.
+    """
+
+    region: tuple[tuple[float, ...], ...] = ()
+    face: str | None = None
+    faces: tuple[int, ...] = ()
+    direction: tuple[float, ...] | str | None = None
+    angle_rad: float | None = None
+    spacing_m: float | None = None
+    overspray_m: tuple[float, float] | None = None
+    start: tuple[float, ...] | None = None
+    pattern: str = "raster"
+    edge_pass: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
 class Waypoint:
     """A path waypoint on a work surface; ``direction`` overrides the planned stream
     direction there (unit, nozzle towards spot; default: into the surface, along its normal)."""
@@ -220,24 +318,28 @@ class Waypoint:
 
 @dataclass(frozen=True, kw_only=True)
 class PathSpec:
-    """The planned spot path.
+    """The planned spot path: waypoints, or a coverage of a region (``coverage``).
 
     Attributes:
         surface: the work surface (obstacle name) the waypoints are on.
-        waypoints: at least two.
+        waypoints: at least two (none for a coverage path).
         follow_surface: True joins waypoints along the surface (a dense polyline of chord
             points projected onto it, for curved surfaces such as the ventilator); False
             by straight segments.
         spacing_m: polyline spacing when following the surface.
         roll_reference: world vector the planned tool x axis is aligned with (the roll
             about the stream only moves J6).
+        coverage: instead of waypoints, raster passes over a region of the surface (the
+            tool x axis across the passes; curved passes are polylines ``spacing_m``
+            apart on the surface).
     """
 
     surface: str
-    waypoints: tuple[Waypoint, ...]
+    waypoints: tuple[Waypoint, ...] = ()
     follow_surface: bool = False
     spacing_m: float = 5 * MM
     roll_reference: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    coverage: CoverageSpec | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -252,6 +354,7 @@ class Scene:
     fields: tuple[FieldConfig, ...] = field(default_factory=paper_fields)
     obstacles: tuple[ObstacleSpec, ...] = ()
     path: PathSpec | None = None
+    spray: SprayConfig = field(default_factory=SprayConfig)
     source: str | None = None  # the file it came from, for messages
     base_dir: str | None = None  # where its mesh files are
 

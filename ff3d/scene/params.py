@@ -27,13 +27,19 @@ from ff3d.scene.model import (
     FieldConfig,
     PlannerConfig,
     Scene,
+    SprayConfig,
     StreamConfig,
 )
 
-Group = Literal["planner", "stream", "fields"]
+Group = Literal["planner", "stream", "fields", "spray"]
 Kind = Literal["float", "int", "bool", "choice"]
 
-_CONFIG: dict[str, type] = {"planner": PlannerConfig, "stream": StreamConfig, "fields": FieldConfig}
+_CONFIG: dict[str, type] = {
+    "planner": PlannerConfig,
+    "stream": StreamConfig,
+    "fields": FieldConfig,
+    "spray": SprayConfig,
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -244,6 +250,73 @@ PARAMS: tuple[Param, ...] = (
         doc="how the force turns the stream: direct (r x F), perpendicular (the part "
         "along the link dropped), none (observed only)",
         gui=False,
+    ),
+    # -- the spray gun and the coat it should lay (docs/coverage.md) -------------------
+    Param(
+        group="spray", key="model", label="Spray model", kind="choice",
+        choices=("beta", "gaussian", "elliptic_beta"), equation="coat: the spray models",
+        doc="beta: a round spray with the beta profile; gaussian: a truncated Gaussian; "
+        "elliptic_beta: a fan (double beta), long along the nozzle's x axis",
+        gui=False,
+    ),
+    Param(
+        group="spray", key="width_m", label="Spray width", unit="m",
+        lo=0.0, lo_open=True, hi=5.0, equation="coat: R = width / 2",
+        doc="the spray's diameter (a fan's length) at the nominal standoff, the stream length",
+        gui=False, gui_lo=5.0, gui_hi=1000.0, gui_step=1.0, display_unit="mm", display_scale=1e3,
+    ),
+    Param(
+        group="spray", key="depth_m", label="Fan depth", unit="m",
+        lo=0.0, lo_open=True, hi=5.0, equation="coat: elliptic beta, b = depth / 2",
+        doc="elliptic_beta: the fan's short diameter at the nominal standoff",
+        gui=False, gui_lo=1.0, gui_hi=1000.0, gui_step=1.0, display_unit="mm", display_scale=1e3,
+    ),
+    Param(
+        group="spray", key="beta", label="Beta exponent", lo=1.0, hi=20.0,
+        equation="coat: (1 - r²/R²)^(β-1)",
+        doc="the beta profile's exponent (elliptic_beta: along the fan); larger is peakier",
+        gui=False, gui_lo=1.0, gui_hi=10.0, gui_step=0.1,
+    ),
+    Param(
+        group="spray", key="beta2", label="Beta across the fan", lo=1.0, hi=20.0,
+        equation="coat: elliptic beta, β2",
+        doc="elliptic_beta: the exponent across the fan", gui=False,
+        gui_lo=1.0, gui_hi=10.0, gui_step=0.1,
+    ),
+    Param(
+        group="spray", key="sigma_m", label="Gaussian sigma", unit="m",
+        lo=0.0, lo_open=True, hi=5.0, equation="coat: gaussian",
+        doc="gaussian: the profile's standard deviation at the nominal standoff",
+        gui=False, gui_lo=1.0, gui_hi=500.0, gui_step=0.5, display_unit="mm", display_scale=1e3,
+    ),
+    Param(
+        group="spray", key="flow_lpm", label="Paint flow", unit="L/min",
+        lo=0.0, lo_open=True, hi=100.0, equation="coat: Q = flow · solids · TE",
+        doc="wet paint through the gun", gui=False, gui_lo=0.001, gui_hi=5.0, gui_step=0.001,
+    ),
+    Param(
+        group="spray", key="solids", label="Volume solids", lo=0.0, lo_open=True, hi=1.0,
+        equation="coat: Q = flow · solids · TE",
+        doc="the paint's volume fraction of solids: dry film per wet volume",
+        gui=False, gui_lo=0.05, gui_hi=1.0, gui_step=0.01,
+    ),
+    Param(
+        group="spray", key="transfer_efficiency", label="Transfer efficiency",
+        lo=0.0, lo_open=True, hi=1.0, equation="coat: Q = flow · solids · TE",
+        doc="the fraction of the paint that reaches the surface",
+        gui=False, gui_lo=0.05, gui_hi=1.0, gui_step=0.01,
+    ),
+    Param(
+        group="spray", key="target_dry_um", label="Target dry film", unit="µm",
+        lo=0.0, lo_open=True, hi=100_000.0, equation="coat: within tolerance",
+        doc="the dry film thickness wanted", gui=False,
+        gui_lo=1.0, gui_hi=2000.0, gui_step=1.0,
+    ),
+    Param(
+        group="spray", key="tolerance", label="Film tolerance", lo=0.0, lo_open=True,
+        hi=1.0, equation="coat: within tolerance",
+        doc="the accepted deviation from the target, as a fraction of it (0.2: ±20 %)",
+        gui=False, gui_lo=0.01, gui_hi=1.0, gui_step=0.01,
     ),
 )  # fmt: skip
 

@@ -1,0 +1,608 @@
+"""The coat a plan lays: spray models, the refined work surface, the deposit over the
+plan's steps, the film statistics and the pass spacing chosen from the model.
+
+The spray is a cone from the nozzle along the stream direction u whose flux through the
+plane at the nominal standoff L (``stream.length_m``) is the model's profile q(X, Y)
+(dry film volume per second and square metre). A surface point p then gathers, with
+d = |p - n|, alpha the angle between u and p - n, theta the incidence between
+-(p - n)/d and the surface normal and (X, Y) = L tan(alpha) (cos, sin) in the stream's
+frame (X along the nozzle's x axis)::
+
+    rate(p) = q(X, Y) · (L / d)² · cos(theta) / cos³(alpha)
+
+For the ``beta`` model q = Q·β/(πR²)·(1 − r²/R²)^(β−1) for r < R, with Q = flow ·
+solids · transfer efficiency and R = width / 2; the other models in docs/coverage.md.
+The rate is integrated over the plan's intervals with the spray on, each at the
+**actual** stream pose (nozzle and direction as planned, every tilt the fields caused
+included), at the middle of the interval, or of as many equal parts of it as it takes
+for the spot and the nozzle to move at most a tenth of the spray's width in each.
+
+The coat is laid on a refined copy of the work surface around the path (vertices no
+farther apart than a tenth of the spray width), compiled with numba and run in
+parallel over chunks of the samples.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numba as nb
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+from scipy.special import beta as beta_fn
+from scipy.special import erf
+
+from ff3d.coverage import CoverageLayout, MeshPatch, Region
+from ff3d.errors import SceneError
+from ff3d.scene.model import SprayConfig
+from ff3d.transforms import FloatArray
+
+MODELS = ("beta", "gaussian", "elliptic_beta")
+#: The refined surface's vertices are at most this fraction of the spray width apart.
+REFINE = 0.1
+#: A sample's spray may move at most this fraction of the spray width.
+SUBSTEP = 0.1
+#: A refined surface of more vertices than this is refused.
+MAX_VERTICES = 3_000_000
+#: ``auto`` spacing: the ideal raster's CV may be at most this fraction of the tolerance.
+AUTO_CV_OF_TOLERANCE = 0.1
+
+
+# ---------------------------------------------------------------------------------------
+# the models
+
+
+def support_radius(spray: SprayConfig) -> float:
+    """The largest distance from the stream's axis at which a model deposits, at the
+    nominal standoff (m)."""
+    if spray.model == "elliptic_beta":
+        return 0.5 * max(spray.width_m, spray.depth_m)
+    return 0.5 * spray.width_m
+
+
+def model_params(spray: SprayConfig) -> tuple[int, FloatArray]:
+    """The kernel's model number and its six constants (see :func:`_profile_nb`)."""
+    Q = spray.dry_rate_m3_s
+    R = 0.5 * spray.width_m
+    prm = np.zeros(6)
+    if spray.model == "beta":
+        prm[:3] = R * R, Q * spray.beta / (math.pi * R * R), spray.beta - 1.0
+        return 0, prm
+    if spray.model == "gaussian":
+        s2 = spray.sigma_m**2
+        mass = 1.0 - math.exp(-R * R / (2 * s2))  # the share of the Gaussian inside R
+        prm[:3] = R * R, Q / (2 * math.pi * s2 * mass), 1.0 / (2 * s2)
+        return 1, prm
+    a, b = 0.5 * spray.width_m, 0.5 * spray.depth_m
+    b1, b2 = spray.beta, spray.beta2
+    f_max = Q / (a * b * beta_fn(0.5, b2) * beta_fn(0.5, b1 + 0.5))
+    prm[:5] = a * a, b * b, f_max, b1 - 1.0, b2 - 1.0
+    return 2, prm
+
+
+@nb.njit(cache=True, inline="always")
+def _profile_nb(model, X, Y, prm):  # pragma: no cover - compiled
+    """The flux (m³/s/m²) through the plane at the nominal standoff at (X, Y) in the
+    stream's frame (X along the nozzle's x axis)."""
+    if model == 2:  # elliptic double beta
+        xa = X * X / prm[0]
+        if xa >= 1.0:
+            return 0.0
+        w = 1.0 - xa
+        yb = Y * Y / (prm[1] * w)
+        if yb >= 1.0:
+            return 0.0
+        return prm[2] * w ** prm[3] * (1.0 - yb) ** prm[4]
+    r2 = X * X + Y * Y
+    if r2 >= prm[0]:
+        return 0.0
+    if model == 0:  # beta
+        return prm[1] * (1.0 - r2 / prm[0]) ** prm[2]
+    return prm[1] * math.exp(-r2 * prm[2])  # gaussian, cut at R
+
+
+def profile(spray: SprayConfig, X: Any, Y: Any) -> FloatArray:
+    """:func:`_profile_nb` on arrays (m³/s/m²)."""
+    model, prm = model_params(spray)
+    X, Y = np.broadcast_arrays(np.asarray(X, dtype=np.float64), np.asarray(Y, dtype=np.float64))
+    return np.array([_profile_nb(model, x, y, prm) for x, y in zip(X.ravel(), Y.ravel())]).reshape(
+        X.shape
+    )
+
+
+def cross_profile(spray: SprayConfig, x: Any) -> FloatArray:
+    """The profile integrated along a pass, P(x) = ∫ q(x, y) dy (m³/s per m), at a
+    distance ``x`` across it (the fan's long axis across the pass): a pass at speed v
+    on a plate normal to the stream at the nominal standoff lays P(x) / v of dry film.
+
+    beta: Q·β·B(1/2, β)/(πR)·(1 − x²/R²)^(β − 1/2); gaussian: its Gaussian times
+    σ√(2π)·erf(√(R² − x²)/(σ√2)), normalised; elliptic_beta: f_max·b·B(1/2, β2)·(1 −
+    x²/a²)^(β1 − 1/2) (B the beta function)."""
+    x = np.asarray(x, dtype=np.float64)
+    Q = spray.dry_rate_m3_s
+    R = 0.5 * spray.width_m
+    if spray.model == "beta":
+        w = np.clip(1.0 - x * x / (R * R), 0.0, None)
+        return np.asarray(
+            Q * spray.beta * beta_fn(0.5, spray.beta) / (math.pi * R) * w ** (spray.beta - 0.5)
+        )
+    if spray.model == "gaussian":
+        _, prm = model_params(spray)
+        s = spray.sigma_m
+        half = np.sqrt(np.clip(R * R - x * x, 0.0, None))
+        return np.asarray(
+            prm[1]
+            * np.exp(-x * x * prm[2])
+            * s
+            * math.sqrt(2 * math.pi)
+            * erf(half / (s * math.sqrt(2)))
+        )
+    _, prm = model_params(spray)
+    a, b = 0.5 * spray.width_m, 0.5 * spray.depth_m
+    w = np.clip(1.0 - x * x / (a * a), 0.0, None)
+    return np.asarray(prm[2] * b * beta_fn(0.5, spray.beta2) * w ** (spray.beta - 0.5))
+
+
+def raster_cv(spray: SprayConfig, spacing: float, samples: int = 256) -> float:
+    """The coefficient of variation across an endless raster of straight passes
+    ``spacing`` apart (ideal: normal stream, flat plate, nominal standoff)."""
+    R = 0.5 * spray.width_m
+    x = np.arange(samples) * (spacing / samples)
+    k = np.arange(-math.ceil(R / spacing) - 1, math.ceil(R / spacing) + 2)
+    T = cross_profile(spray, x[:, None] - k[None, :] * spacing).sum(axis=1)
+    return float(T.std() / T.mean())
+
+
+@functools.lru_cache(maxsize=64)
+def _auto_spacing(spray: SprayConfig) -> float:
+    W = spray.width_m
+    goal = AUTO_CV_OF_TOLERANCE * spray.tolerance
+    grid = np.linspace(W / 20, W, 600)
+    cv = np.array([raster_cv(spray, s) for s in grid])
+    ok = np.nonzero(cv <= goal)[0]
+    best = int(ok.max()) if len(ok) else int(np.argmin(cv))
+    near = np.nonzero((grid >= 0.85 * grid[best]) & (grid <= grid[best]))[0]
+    return float(grid[near[np.argmin(cv[near])]])
+
+
+def auto_spacing(spray: SprayConfig) -> float:
+    """``spacing_m: auto``: the largest spacing (between a twentieth of the spray width
+    and the width) at which the ideal raster's CV (:func:`raster_cv`) is at most a tenth
+    of the tolerance, moved to the least CV within 15 % below it (the bottom of the
+    dip it is in, where the CV is least sensitive to the spacing)."""
+    return _auto_spacing(spray)
+
+
+# ---------------------------------------------------------------------------------------
+# the refined surface
+
+
+@dataclass(frozen=True, eq=False)
+class RefinedSurface:
+    """A triangulated copy of the work surface around the path (V vertices, F faces).
+
+    Attributes:
+        vertices: ``(V, 3)`` world, m. faces: ``(F, 3)``. normals: ``(V, 3)`` outward.
+        uv: ``(V, 2)`` the patch's base coordinates (the drawing).
+        area: ``(V,)`` a third of the area of every triangle at the vertex (m²).
+        weight: ``(V,)`` the same over the region's triangles only (m²).
+        in_region: ``(V,)`` the vertex belongs to a triangle of the region.
+        edge_m: the longest edge, m.
+        cell, origin, dims, start, items: a uniform grid of the vertices (cell size,
+            lowest corner, cells per axis, CSR offsets per cell, vertex indices).
+    """
+
+    vertices: FloatArray
+    faces: NDArray[np.int64]
+    normals: FloatArray
+    uv: FloatArray
+    area: FloatArray
+    weight: FloatArray
+    in_region: NDArray[np.bool_]
+    edge_m: float
+    cell: float
+    origin: FloatArray
+    dims: NDArray[np.int64]
+    start: NDArray[np.int64]
+    items: NDArray[np.int64]
+
+
+def _vertex_areas(V: FloatArray, F: NDArray[np.int64], share: FloatArray) -> FloatArray:
+    """A third of ``share`` of each triangle's area at each of its vertices, summed."""
+    a = V[F[:, 1]] - V[F[:, 0]]
+    b = V[F[:, 2]] - V[F[:, 0]]
+    third = share * 0.5 * np.linalg.norm(np.cross(a, b), axis=1) / 3
+    out = np.zeros(len(V))
+    for c in range(3):
+        np.add.at(out, F[:, c], third)
+    return out
+
+
+def _grid_mesh(
+    layout: CoverageLayout, lo: FloatArray, hi: FloatArray, h: float
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """A grid of right triangles over ``[lo, hi]`` (base coordinates) with legs
+    ``h``, cut to the patch's face: ``(uv (V, 2), faces (F, 3))``."""
+    n = np.maximum(np.ceil((hi - lo) / h).astype(np.int64), 1)
+    if (n[0] + 1) * (n[1] + 1) > MAX_VERTICES:
+        raise SceneError(
+            "spray.width_m",
+            f"the coat's map of this region with vertices {h:.4f} m apart (a tenth of the "
+            f"spray width) needs {(n[0] + 1) * (n[1] + 1)} vertices (at most {MAX_VERTICES})",
+        )
+    p = lo[0] + (hi[0] - lo[0]) * np.arange(n[0] + 1) / n[0]
+    q = lo[1] + (hi[1] - lo[1]) * np.arange(n[1] + 1) / n[1]
+    P, Qg = np.meshgrid(p, q, indexing="ij")
+    uv = np.stack([P.ravel(), Qg.ravel()], axis=1)
+    idx = np.arange(len(uv)).reshape(n[0] + 1, n[1] + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    clip = layout.patch.clip
+    if clip is not None:
+        inside = Region(polygons=(clip,), outline=(), area_m2=None).contains(uv)
+        faces = faces[inside[faces].all(axis=1)]
+    used = np.unique(faces)
+    remap = np.full(len(uv), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return uv[used], remap[faces]
+
+
+def _mesh_refined(
+    layout: CoverageLayout, lo: FloatArray, hi: FloatArray, h: float
+) -> tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray]:
+    """The patch's triangles over ``[lo, hi]``, subdivided to edges at most ``h``:
+    ``(vertices, faces, normals, each face's share in the region)``."""
+    patch: MeshPatch = layout.patch
+    m = patch.mesh
+    t2 = patch.to2d(m.triangles.reshape(-1, 3)).reshape(-1, 3, 2)
+    keep = np.nonzero((t2.max(axis=1) >= lo).all(axis=1) & (t2.min(axis=1) <= hi).all(axis=1))[0]
+    V, F, origin = trimesh.remesh.subdivide_to_size(
+        m.vertices, m.faces[keep], max_edge=h, max_iter=30, return_index=True
+    )
+    src = keep[origin]
+    if layout.region.faces is not None:
+        in_face = np.isin(patch.faces[src], layout.region.faces).astype(np.float64)
+    else:
+        in_face = layout.region.share(patch.to2d(V), F)
+    # each new vertex's normal interpolated in the original triangle it lies on
+    N = np.zeros_like(V)
+    bary = trimesh.triangles.points_to_barycentric(
+        np.repeat(m.triangles[src], 3, axis=0), V[F].reshape(-1, 3)
+    )
+    vn = np.repeat(m.vertex_normals[m.faces[src]], 3, axis=0)
+    N[F.reshape(-1)] = np.einsum("kj,kjd->kd", bary, vn)
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    return V, F, N, in_face
+
+
+def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurface:
+    """The work surface around the path (its extent and a spray width more each way),
+    triangulated with edges at most a tenth of the spray width (cached per layout)."""
+    W = spray.width_m
+    key = ("refined", W)
+    if key in layout.cache:
+        return layout.cache[key]
+    lo, hi = layout.extent[0] - W, layout.extent[1] + W
+    if isinstance(layout.patch, MeshPatch):
+        V, F, N, in_face = _mesh_refined(layout, lo, hi, REFINE * W)
+        uv = layout.patch.to2d(V)
+    else:
+        uv, F = _grid_mesh(layout, lo, hi, REFINE * W / math.sqrt(2))
+        V, N, _ = layout.patch.to3d(uv)
+        in_face = layout.region.share(uv, F)
+    area = _vertex_areas(V, F, np.ones(len(F)))
+    weight = _vertex_areas(V, F, in_face)
+    edges = np.concatenate(
+        [V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 1]], V[F[:, 0]] - V[F[:, 2]]]
+    )
+    cell = 0.25 * W
+    origin = V.min(axis=0) - 1e-9
+    dims = np.floor((V.max(axis=0) - origin) / cell).astype(np.int64) + 1
+    ijk = np.floor((V - origin) / cell).astype(np.int64)
+    cid = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    items = np.argsort(cid, kind="stable").astype(np.int64)
+    start = np.searchsorted(cid[items], np.arange(int(np.prod(dims)) + 1)).astype(np.int64)
+    surface = RefinedSurface(
+        vertices=V, faces=F.astype(np.int64), normals=N, uv=uv, area=area, weight=weight,
+        in_region=weight > 0, edge_m=float(np.linalg.norm(edges, axis=1).max()),
+        cell=cell, origin=origin, dims=dims, start=start, items=items,
+    )  # fmt: skip
+    layout.cache[key] = surface
+    return surface
+
+
+# ---------------------------------------------------------------------------------------
+# the deposit
+
+
+@nb.njit(cache=True, parallel=True)
+def _deposit_nb(
+    verts, normals, grid, nozzle, u, ex, centre, radius, weight, model, L, reach2, prm, n_chunks
+):  # pragma: no cover - compiled
+    """Dry film (m) per vertex from every sample: ``rate · weight`` summed (see the
+    module's docstring), over the vertices in the grid cells within each sample's
+    search radius of its centre (``reach2``: the square of the model's support radius
+    at the nominal standoff ``L``). Samples are split into ``n_chunks`` run in parallel,
+    each into its own row, summed at the end (the same total whatever the threads)."""
+    origin, cell, dims, start, items = grid
+    V = verts.shape[0]
+    S = nozzle.shape[0]
+    acc = np.zeros((n_chunks, V))
+    for c in nb.prange(n_chunks):
+        for k in range(c * S // n_chunks, (c + 1) * S // n_chunks):
+            ux, uy, uz = u[k, 0], u[k, 1], u[k, 2]
+            xx, xy, xz = ex[k, 0], ex[k, 1], ex[k, 2]
+            yx, yy, yz = uy * xz - uz * xy, uz * xx - ux * xz, ux * xy - uy * xx
+            r = radius[k]
+            i0 = max(0, int((centre[k, 0] - r - origin[0]) / cell))
+            i1 = min(dims[0] - 1, int((centre[k, 0] + r - origin[0]) / cell))
+            j0 = max(0, int((centre[k, 1] - r - origin[1]) / cell))
+            j1 = min(dims[1] - 1, int((centre[k, 1] + r - origin[1]) / cell))
+            m0 = max(0, int((centre[k, 2] - r - origin[2]) / cell))
+            m1 = min(dims[2] - 1, int((centre[k, 2] + r - origin[2]) / cell))
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    for m in range(m0, m1 + 1):
+                        cid = (i * dims[1] + j) * dims[2] + m
+                        for t in range(start[cid], start[cid + 1]):
+                            v = items[t]
+                            dx = verts[v, 0] - nozzle[k, 0]
+                            dy = verts[v, 1] - nozzle[k, 1]
+                            dz = verts[v, 2] - nozzle[k, 2]
+                            w = dx * ux + dy * uy + dz * uz  # d cos(alpha)
+                            if w <= 0.0:
+                                continue
+                            d2 = dx * dx + dy * dy + dz * dz
+                            if L * L * (d2 - w * w) >= reach2 * w * w:  # r >= the support
+                                continue
+                            X = L * (dx * xx + dy * xy + dz * xz) / w
+                            Y = L * (dx * yx + dy * yy + dz * yz) / w
+                            q = _profile_nb(model, X, Y, prm)
+                            if q <= 0.0:
+                                continue
+                            d = math.sqrt(d2)
+                            cos_t = (
+                                -(dx * normals[v, 0] + dy * normals[v, 1] + dz * normals[v, 2]) / d
+                            )
+                            if cos_t <= 0.0:
+                                continue
+                            cos_a = w / d
+                            acc[c, v] += (
+                                q * (L * L / d2) * cos_t / (cos_a * cos_a * cos_a) * weight[k]
+                            )
+    out = np.zeros(V)
+    for c in range(n_chunks):
+        out += acc[c]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Samples:
+    """The spray's poses the deposit sums (S samples): ``nozzle``, ``u`` (unit stream
+    direction), ``ex`` (unit nozzle x axis, normal to u), ``centre`` (the spot), the
+    search ``radius`` (m) and the ``weight`` (s) of each."""
+
+    nozzle: FloatArray
+    u: FloatArray
+    ex: FloatArray
+    centre: FloatArray
+    radius: FloatArray
+    weight: FloatArray
+
+    @property
+    def spray_time_s(self) -> float:
+        return float(self.weight.sum())
+
+
+def _unit(a: FloatArray) -> FloatArray:
+    return np.asarray(a / np.linalg.norm(a, axis=-1, keepdims=True))
+
+
+def samples(
+    spray: SprayConfig,
+    stream_length_m: float,
+    dt: float,
+    spot: FloatArray,
+    nozzle: FloatArray,
+    R_stream: FloatArray,
+    R_planned: FloatArray,
+    spray_on: NDArray[np.bool_],
+    *,
+    curved: bool = True,
+) -> Samples:
+    """The intervals between steps k and k+1 with the spray on at step k, each cut into
+    as many equal parts as it takes for the spot and the nozzle to move at most a tenth
+    of the spray width in each, sampled at their middles, the pose interpolated (shapes:
+    T steps; ``R_*`` (T, 3, 3), z the stream's direction).
+
+    The search radius about the spot is where a cone tilted by ``tilt`` from the planned
+    direction reaches on a plane, ``d sin(alpha) / cos(tilt + alpha)`` (alpha: the
+    support's half angle; grazing cones capped at ten times ``d sin(alpha)``), a fifth
+    more on a ``curved`` surface, plus a tenth of the spray width."""
+    on = np.nonzero(np.asarray(spray_on[:-1], dtype=bool))[0]
+    if len(on) == 0:
+        z = np.zeros((0, 3))
+        return Samples(z, z, z, z, np.zeros(0), np.zeros(0))
+    step = SUBSTEP * spray.width_m
+    move = np.maximum(
+        np.linalg.norm(spot[on + 1] - spot[on], axis=1),
+        np.linalg.norm(nozzle[on + 1] - nozzle[on], axis=1),
+    )
+    parts = np.maximum(1, np.ceil(move / step - 1e-12).astype(np.int64))
+    k = np.repeat(on, parts)
+    first = np.repeat(np.cumsum(parts) - parts, parts)
+    f = ((np.arange(len(k)) - first) + 0.5) / np.repeat(parts, parts)
+    fc = f[:, None]
+
+    def lerp(a: FloatArray) -> FloatArray:
+        return np.asarray(a[k] + fc * (a[k + 1] - a[k]))
+
+    u = _unit(lerp(R_stream[:, :, 2]))
+    ex = lerp(R_stream[:, :, 0])
+    ex = _unit(ex - np.einsum("ij,ij->i", ex, u)[:, None] * u)
+    centre = lerp(spot)
+    noz = lerp(nozzle)
+    d = np.linalg.norm(centre - noz, axis=1)
+    alpha = math.atan(support_radius(spray) / stream_length_m)
+    tilt = np.arccos(np.clip(np.einsum("ij,ij->i", u, R_planned[k, :, 2]), -1.0, 1.0))
+    reach = d * math.sin(alpha) / np.maximum(np.cos(tilt + alpha), 0.1)
+    radius = (1.2 if curved else 1.0) * reach + REFINE * spray.width_m
+    return Samples(noz, u, ex, centre, radius, np.repeat(dt / parts, parts))
+
+
+def deposit(
+    surface: RefinedSurface, spray: SprayConfig, stream_length_m: float, s: Samples
+) -> FloatArray:
+    """Dry film thickness (m) per vertex of ``surface`` from the samples."""
+    if len(s.weight) == 0:
+        return np.zeros(len(surface.vertices))
+    model, prm = model_params(spray)
+    grid = (surface.origin, surface.cell, surface.dims, surface.start, surface.items)
+    chunks = max(1, min(nb.get_num_threads() * 4, len(s.weight)))
+    return np.asarray(
+        _deposit_nb(
+            surface.vertices, surface.normals, grid, s.nozzle, s.u, s.ex, s.centre, s.radius,
+            s.weight, model, float(stream_length_m), support_radius(spray) ** 2, prm, chunks,
+        )
+    )  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------
+# the coat
+
+
+@dataclass(frozen=True, eq=False)
+class Coat:
+    """The coat of one plan: the film on the refined surface and its statistics.
+
+    Attributes:
+        spray: the model it was laid with.
+        surface: the refined work surface.
+        dry_m: ``(V,)`` dry film thickness per vertex, m.
+        spray_time_s: how long the spray was on. cycle_time_s: the plan's duration.
+        sprayed_m3: the dry volume that left the gun towards the surface, Q x spray time.
+        spacing_m, passes: the raster's.
+        region_area_m2: the region's area on the surface.
+        compute_time_s: wall time of the refined surface (when not cached) and the deposit.
+    """
+
+    spray: SprayConfig
+    surface: RefinedSurface
+    dry_m: FloatArray
+    spray_time_s: float
+    cycle_time_s: float
+    sprayed_m3: float
+    spacing_m: float
+    passes: int
+    region_area_m2: float
+    compute_time_s: float
+
+    @functools.cached_property
+    def statistics(self) -> dict[str, Any]:
+        """The coat block's numbers (the map aside): SI, with the film in µm."""
+        sp, s = self.spray, self.surface
+        target = sp.target_dry_um
+        w = s.weight[s.in_region]
+        t = self.dry_m[s.in_region] * 1e6
+        W = float(w.sum())
+        if W <= 0:  # a region smaller than the map's triangles
+            raise SceneError("path.coverage", "the region holds none of the coat map's triangles")
+        mean = float(w @ t / W)
+        std = math.sqrt(float(w @ (t - mean) ** 2 / W))
+        in_region_m3 = mean * 1e-6 * self.region_area_m2
+        return {
+            "model": sp.model,
+            "target_dry_um": target,
+            "tolerance": sp.tolerance,
+            "mean_um": mean,
+            "std_um": std,
+            "cv": std / mean if mean > 0 else None,
+            "min_um": float(t.min()),
+            "max_um": float(t.max()),
+            "within_tolerance_frac": float(w @ (np.abs(t - target) <= sp.tolerance * target) / W),
+            "uncovered_m2": self.region_area_m2 * float(w @ (t < 0.5 * target) / W),
+            "region_area_m2": self.region_area_m2,
+            "overspray_frac": 1.0 - in_region_m3 / self.sprayed_m3 if self.sprayed_m3 > 0 else None,
+            "paint_l": sp.flow_lpm * self.spray_time_s / 60.0,
+            "m2_per_h": self.region_area_m2 / self.cycle_time_s * 3600.0 if self.cycle_time_s > 0 else None,
+            "cycle_time_s": self.cycle_time_s,
+            "spray_time_s": self.spray_time_s,
+            "sprayed_m3": self.sprayed_m3,
+            "deposited_m3": float(s.area @ self.dry_m),
+            "spacing_m": self.spacing_m,
+            "passes": self.passes,
+            "map_edge_m": s.edge_m,
+            "compute_time_s": self.compute_time_s,
+        }  # fmt: skip
+
+    def to_dict(self, *, with_map: bool = True) -> dict[str, Any]:
+        """The plan JSON's ``coat`` block (docs/plan-format.md); ``with_map`` False leaves
+        the map out."""
+        out = dict(self.statistics)
+        if with_map:
+            out["map"] = {
+                "vertices": self.surface.vertices,
+                "faces": self.surface.faces,
+                "dry_um": self.dry_m * 1e6,
+                "in_region": self.surface.in_region,
+            }
+        return out
+
+
+def compute_coat(
+    layout: CoverageLayout,
+    spray: SprayConfig,
+    stream_length_m: float,
+    dt: float,
+    spot: FloatArray,
+    nozzle: FloatArray,
+    R_stream: FloatArray,
+    R_planned: FloatArray,
+    spray_on: NDArray[np.bool_],
+) -> Coat:
+    """The coat a plan of T steps lays on its coverage region (the arrays as in
+    :func:`samples`)."""
+    t0 = time.perf_counter()
+    surface = refined_surface(layout, spray)
+    s = samples(
+        spray, stream_length_m, dt, spot, nozzle, R_stream, R_planned, spray_on,
+        curved=layout.patch.curved,
+    )  # fmt: skip
+    dry = deposit(surface, spray, stream_length_m, s)
+    area = layout.region.area_m2
+    return Coat(
+        spray=spray,
+        surface=surface,
+        dry_m=dry,
+        spray_time_s=s.spray_time_s,
+        cycle_time_s=dt * max(len(spot) - 1, 0),
+        sprayed_m3=spray.dry_rate_m3_s * s.spray_time_s,
+        spacing_m=layout.spacing_m,
+        passes=layout.passes,
+        region_area_m2=float(surface.weight.sum()) if area is None else area,
+        compute_time_s=time.perf_counter() - t0,
+    )
+
+
+__all__ = [
+    "MODELS",
+    "Coat",
+    "RefinedSurface",
+    "Samples",
+    "auto_spacing",
+    "compute_coat",
+    "cross_profile",
+    "deposit",
+    "model_params",
+    "profile",
+    "raster_cv",
+    "refined_surface",
+    "samples",
+    "support_radius",
+]
