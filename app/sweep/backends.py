@@ -15,7 +15,7 @@ import multiprocessing
 import os
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any, Protocol
@@ -28,6 +28,9 @@ if TYPE_CHECKING:
     from app.api.pool import PlanPool
 
 log = logging.getLogger("ff3d.sweep")
+
+#: What a worker runs for one task (:func:`app.sweep.task.run_task`; tests give others).
+TaskFn = Callable[[PlanTask, PlanLimits], ItemResult]
 
 #: How to install what a sweep on Ray needs.
 RAY_HINT = "pip install -e '.[ray]'"
@@ -78,6 +81,7 @@ class RayBackend:
         *,
         num_cpus: int | None = None,
         limits: PlanLimits | None = None,
+        task_fn: TaskFn = run_task,
     ):
         import ray
 
@@ -94,7 +98,7 @@ class RayBackend:
         nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
         where = f"cluster {address}, {nodes} node(s)" if address else "local"
         self.label = f"Ray ({where}, {self.slots} CPUs)"
-        self._remote = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=False)(run_task)
+        self._remote = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=False)(task_fn)
         self._refs: dict[Future[ItemResult], Any] = {}
         self._lock = threading.Lock()
 
@@ -155,12 +159,20 @@ def warm_up() -> None:
 
 class PoolBackend:
     """Plans in a pool of ``workers`` spawned processes on this machine, each warmed up
-    once. A worker that dies breaks the pool: it is rebuilt for the next submission."""
+    once. A worker that dies breaks the pool (every plan in flight fails with it): it is
+    rebuilt for the next submission."""
 
     retries_deaths = False
     ships_robot = False
 
-    def __init__(self, workers: int | None = None, *, limits: PlanLimits | None = None):
+    def __init__(
+        self,
+        workers: int | None = None,
+        *,
+        limits: PlanLimits | None = None,
+        task_fn: TaskFn = run_task,
+    ):
+        self.task_fn = task_fn
         self.slots = max(1, int(workers or os.cpu_count() or 1))
         self.limits = limits or PlanLimits()
         self.label = f"local process pool ({self.slots} workers)"
@@ -180,13 +192,13 @@ class PoolBackend:
     def submit(self, task: PlanTask) -> Future[ItemResult]:
         ex = self._get()
         try:
-            return ex.submit(run_task, task, self.limits)
+            return ex.submit(self.task_fn, task, self.limits)
         except BrokenProcessPool:
             with self._lock:
                 if self._executor is ex:
                     self._executor = None
             ex.shutdown(wait=False, cancel_futures=True)
-            return self._get().submit(run_task, task, self.limits)
+            return self._get().submit(self.task_fn, task, self.limits)
 
     def cancel(self, futures: Iterable[Future[ItemResult]]) -> None:
         running = [f for f in futures if not f.cancel()]

@@ -101,6 +101,8 @@ class SweepRun:
         self.state = "queued"
         self._cancel = cancel if cancel is not None else threading.Event()
         self._lock = threading.Lock()
+        self._pending: dict[Future[ItemResult], tuple[int, int]] = {}
+        self._retry: list[int] = []  # plans whose worker died once, to run again alone
         self._t0: float | None = None
         self._t1: float | None = None
 
@@ -147,17 +149,15 @@ class SweepRun:
                 error = f"{error}; the plan could not be written: {e}".lstrip("; ")
         self._set(i, status, error, summary)
 
-    def _submit(
-        self, i: int, attempt: int, pending: dict[Future[ItemResult], tuple[int, int]]
-    ) -> None:
+    def _submit(self, i: int, attempt: int) -> None:
         try:
             task = self._task(self.points[i])
         except InputError as e:  # e.g. a swept robot.urdf that names no robot
             self._set(i, "invalid", str(e), {})
             return
-        pending[self.backend.submit(task)] = (i, attempt)
+        self._pending[self.backend.submit(task)] = (i, attempt)
 
-    def _collect(self, fut: Future[ItemResult], i: int, attempt: int, pending: dict) -> None:
+    def _collect(self, fut: Future[ItemResult], i: int, attempt: int) -> None:
         try:
             self._answer(i, fut.result())
         except CancelledError:
@@ -170,41 +170,54 @@ class SweepRun:
                 self._set(i, "error", f"while running the plan: {report(e, log)}", {})
             elif attempt == 1 and not self.backend.retries_deaths:
                 log.warning("plan %d: %s; retrying it once", i, died)
-                self._submit(i, 2, pending)
+                self._retry.append(i)
             else:
                 self._set(i, "error", f"its worker died twice (retried once): {died}", {})
+
+    def _feed(self, nxt: int) -> int:
+        """Submit what may run now; the next first attempt's index. A plan to retry runs
+        alone (a local pool's dead worker fails every plan in flight with it, so only a
+        plan that dies alone is known to kill its worker)."""
+        if self._retry:
+            if not self._pending:
+                self._submit(self._retry.pop(0), 2)
+            return nxt
+        window = 2 * self.backend.slots
+        while nxt < len(self.points) and len(self._pending) < window:
+            if self._cancel.is_set():
+                break
+            self._submit(nxt, 1)
+            nxt += 1
+        return nxt
 
     def run(self) -> list[dict[str, Any]]:
         """Plan every point; the rows, in plan order (cancelled ones included)."""
         self._t0, self.state = time.monotonic(), "running"
-        pending: dict[Future[ItemResult], tuple[int, int]] = {}
-        window = 2 * self.backend.slots
         nxt = 0
         try:
-            while (nxt < len(self.points) or pending) and not self._cancel.is_set():
-                while (
-                    nxt < len(self.points) and len(pending) < window and not self._cancel.is_set()
-                ):
-                    self._submit(nxt, 1, pending)
-                    nxt += 1
-                done, _ = wait(list(pending), timeout=0.25, return_when=FIRST_COMPLETED)
+            while (nxt < len(self.points) or self._pending or self._retry) and not (
+                self._cancel.is_set()
+            ):
+                nxt = self._feed(nxt)
+                done, _ = wait(list(self._pending), timeout=0.25, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    self._collect(fut, *pending.pop(fut), pending)
+                    self._collect(fut, *self._pending.pop(fut))
                 self._tell()
         except BaseException:  # Ctrl-C in the command line: cancel, keep what finished
             self._cancel.set()
             raise
         finally:
-            self._finish(pending)
+            self._finish()
         return self.table()
 
-    def _finish(self, pending: dict[Future[ItemResult], tuple[int, int]]) -> None:
+    def _finish(self) -> None:
+        pending, self._pending = self._pending, {}
         if pending:
             self._cancel.set()
             self.backend.cancel(list(pending))
             for fut, (i, attempt) in pending.items():
                 if fut.done() and not fut.cancelled():
-                    self._collect(fut, i, attempt, {})
+                    self._collect(fut, i, attempt)
         for i, row in enumerate(self.rows):
             if row is None:
                 self._set(i, "cancelled", "", {})
