@@ -131,17 +131,20 @@ class BatchRun:
         return self.finished.done()
 
     def status(self) -> dict[str, Any]:
-        """The job's :class:`~app.api.schemas.JobStatus`."""
+        """The job's :class:`~app.api.schemas.JobStatus`. It says ``done`` and gives
+        ``finished_at`` only once :attr:`is_finished` (its result can then be read),
+        never while the end is still being recorded."""
+        final = self.is_finished
         return status_dict(
             id=self.id,
-            state=self.state,
+            state=self.state if final or self.state != "done" else "running",
             total=self.total,
             done=self.done,
             succeeded=self.succeeded,
             cancelled=self.cancelled,
             created_at=self.created_at,
             started_at=self.started_at,
-            finished_at=self.finished_at,
+            finished_at=self.finished_at if final else None,
             message=self.message,
         )
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import sqlite3
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,9 @@ from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_api
 from app.api.job_db import JobDB
+from app.api.jobs import BatchRun
 from app.api.main import JOBS_DB, STOPPED_MESSAGE
+from app.api.planning import ItemResult
 from app.api.pool import WARM_UP_SCENE
 from app.api.schemas import BatchResponse, JobStatus
 from app.bench.load import api_process, free_port
@@ -224,3 +227,31 @@ def test_sigkill_mid_job_loses_no_finished_result(tmp_path: Path) -> None:
     assert all(it["result"]["summary"]["completed"] for it in ok)
     assert "jobs kept in" in again.log_text and str(tmp_path) in again.log_text
     assert res["cancelled"] == s["cancelled"]
+
+
+def test_a_job_says_done_only_once_its_result_can_be_read() -> None:
+    """While a job's end is being recorded, its status is not yet final (a client that
+    sees ``finished_at`` can always fetch the result; the load test once saw a 409)."""
+    recording, release = threading.Event(), threading.Event()
+
+    class SlowSink:
+        def started(self, run: BatchRun) -> None: ...
+
+        def item_done(self, run: BatchRun, index: int, result: Any) -> None: ...
+
+        def finished(self, run: BatchRun) -> None:
+            recording.set()
+            release.wait(10)
+
+    class NoPool:
+        workers = 1
+
+    run = BatchRun(NoPool(), [ItemResult(422, b"{}")], sink=SlowSink())  # type: ignore[arg-type]
+    run.start()
+    assert recording.wait(10)
+    s = run.status()
+    assert s["finished_at"] is None and s["status"] == "running" and not run.is_finished
+    release.set()
+    run.wait(10)
+    s = run.status()
+    assert s["status"] == "done" and s["finished_at"] is not None
