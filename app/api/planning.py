@@ -13,7 +13,6 @@ carries on.
 from __future__ import annotations
 
 import functools
-import io
 import logging
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,7 +21,7 @@ from typing import Any, NamedTuple
 from app.api.errors import ApiError, InvalidScene, LimitExceeded, Loc, named_scene_file
 from app.api.overrides import Overridden, apply_overrides
 from app.api.settings import PlanLimits
-from ff3d.errors import InputError, PlanError, report
+from ff3d.errors import InputError, MeshError, PlanError, SceneError, report
 
 log = logging.getLogger("ff3d.api")
 
@@ -85,19 +84,19 @@ def _check_waypoint_count(doc: Mapping[str, Any], ov: Overridden, limits: PlanLi
 
 
 def _faces(scene: Any, i: int) -> int:
-    """Obstacle ``i``'s triangles, counted without building its BVH."""
-    import trimesh
-
+    """Obstacle ``i``'s triangles, counted without building its BVH; an inline mesh is
+    checked first (:func:`ff3d.mesh_check.check_mesh_bytes`: truncated, NaN vertices,
+    no surface are refused at ``obstacles[i].mesh.data``)."""
+    from ff3d.mesh_check import check_mesh_bytes
     from ff3d.scene import obstacle_mesh
 
     o = scene.obstacles[i]
     if o.mesh_data is None:
         return len(obstacle_mesh(o, scene.base_dir, f"obstacles[{i}].mesh")[0].faces)
     try:
-        m = trimesh.load(io.BytesIO(o.mesh_data), file_type=o.mesh_format, force="mesh")
-    except Exception:  # unreadable: the engine says why when it builds the geometry
-        return 0
-    return len(getattr(m, "faces", ()))
+        return check_mesh_bytes(o.mesh_data, o.mesh_format).faces
+    except MeshError as e:
+        raise SceneError(f"obstacles[{i}].mesh.data", e.message) from None
 
 
 def _check_mesh_faces(scene: Any, limits: PlanLimits) -> None:

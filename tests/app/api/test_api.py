@@ -480,7 +480,7 @@ def test_invalid_input_is_422_naming_the_field(
 def test_bad_inline_mesh_data_is_422(client: TestClient) -> None:
     for mesh, loc_end in [
         ({"data": "not base64!", "format": "stl"}, ["mesh", "data"]),
-        ({"data": base64.b64encode(b"garbage" * 10).decode(), "format": "ply"}, ["mesh"]),
+        ({"data": base64.b64encode(b"garbage" * 10).decode(), "format": "ply"}, ["mesh", "data"]),
         ({"data": mesh_b64(trimesh.creation.box(), "stl"), "format": "dwg"}, ["mesh", "format"]),
     ]:
         doc = scene()
