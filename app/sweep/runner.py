@@ -1,7 +1,7 @@
 """Running a sweep: its plans fed to a backend a window at a time, one row per plan.
 
-:class:`SweepRun` submits the tasks (at most ``2 x slots`` in flight, so that cancel is
-quick and the time left is honest), makes a row of every answer as it comes, retries
+:class:`SweepRun` submits the tasks (at most ``2 x slots`` in flight on Ray, ``slots``
+on a local pool, so that cancel is quick and the time left is honest), makes a row of every answer as it comes, retries
 once a plan whose worker died (Ray does that itself) and reports it as an ``error`` row
 the second time, and on :meth:`SweepRun.cancel` cancels what is queued or running: the
 rows that had finished are kept, the others are ``cancelled``. Nothing a plan does can
@@ -182,7 +182,9 @@ class SweepRun:
             if not self._pending:
                 self._submit(self._retry.pop(0), 2)
             return nxt
-        window = 2 * self.backend.slots
+        # Ray keeps a queue ahead of its workers; a local pool gets only what runs now,
+        # so that a plan its dead worker fails had really started (it counts as tried)
+        window = self.backend.slots * (2 if self.backend.retries_deaths else 1)
         while nxt < len(self.points) and len(self._pending) < window:
             if self._cancel.is_set():
                 break
