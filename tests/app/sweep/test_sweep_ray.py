@@ -168,3 +168,22 @@ def test_a_task_whose_worker_dies_is_retried_once_then_reported(
     assert rows[0]["status"] == "error" and "died twice (retried once)" in rows[0]["error"]
     assert "WorkerCrashedError" in rows[0]["error"]
     assert rows[1]["status"] == "ok" and rows[2]["status"] == "ok"
+
+
+def test_the_api_started_with_ray_runs_sweeps_on_it(
+    backend: RayBackend, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import httpx
+
+    from app.api.routers.sweeps import RAY_ENV
+    from tests.app.sweep.conftest import api_server, wait_sweep
+
+    monkeypatch.setenv(RAY_ENV, "local")  # what `ff3d api --ray local` sets
+    body = {"scenes": [short_scene()], "grid": {"planner.speed_mps": [0.03, 0.04, 0.0]}}
+    with api_server(workers=1) as url, httpx.Client(base_url=url, timeout=60) as http:
+        created = http.post("/sweeps", json=body).json()
+        assert created["backend"] == "Ray (local, 2 CPUs)"
+        assert wait_sweep(http, created["id"])["state"] == "done"
+        table = http.get(f"/sweeps/{created['id']}/table").json()
+    status = [row[table["columns"].index("status")] for row in table["rows"]]
+    assert status == ["ok", "ok", "invalid"]
