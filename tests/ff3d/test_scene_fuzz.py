@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from ff3d.data import scene_file
@@ -24,6 +24,7 @@ from ff3d.errors import InputError, MeshError, SceneError
 from ff3d.mesh_check import check_mesh_bytes
 from ff3d.planner import prepare
 from ff3d.scene import scene_from_dict
+from tests.fuzzing import SETTINGS, at, json_values, paths, replace_or_delete
 
 #: A small scene (a ceiling, a duct, 0.2 m of path) and the paper's case 1.
 SMALL: dict[str, Any] = {
@@ -43,43 +44,12 @@ SMALL: dict[str, Any] = {
 CASE1: dict[str, Any] = yaml.safe_load(scene_file("case1_ceiling").read_text())
 BASES = [SMALL, CASE1]
 
-SETTINGS = settings(
-    derandomize=True, database=None, deadline=None, suppress_health_check=list(HealthCheck)
-)
-
-scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-(10**12), 10**12), st.floats(), st.text(max_size=10)
-)
-json_values = st.recursive(
-    scalars,
-    lambda inner: st.one_of(
-        st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=8), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
 extremes = st.one_of(
     st.sampled_from([0, 0.0, -0.0, -1, 1e-300, 1e300, -1e300, 1e-9, 3, 1e7, 10**12,
                      math.nan, math.inf, -math.inf]),
     st.floats(-1e4, 1e4),
     st.integers(-5, 10**7),
 )  # fmt: skip
-
-
-def _paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    out = [prefix]
-    if isinstance(doc, dict):
-        for k, v in doc.items():
-            out += _paths(v, (*prefix, k))
-    elif isinstance(doc, list):
-        for i, v in enumerate(doc):
-            out += _paths(v, (*prefix, i))
-    return out
-
-
-def _at(doc: Any, path: tuple[Any, ...]) -> Any:
-    for k in path:
-        doc = doc[k]
-    return doc
 
 
 def loads_or_refuses(doc: Any) -> str:
@@ -116,12 +86,7 @@ def test_a_scene_with_any_part_replaced_loads_or_names_the_field(
     base: dict[str, Any], data: st.DataObject, value: Any, delete: bool
 ) -> None:
     doc = copy.deepcopy(base)
-    path = data.draw(st.sampled_from(_paths(doc)[1:]))
-    parent = _at(doc, path[:-1])
-    if delete and isinstance(parent, dict):
-        del parent[path[-1]]
-    else:
-        parent[path[-1]] = value
+    replace_or_delete(doc, data.draw(st.sampled_from(paths(doc)[1:])), value, delete)
     loads_or_refuses(doc)
 
 
@@ -131,10 +96,10 @@ def test_a_scene_with_extreme_numbers_loads_or_names_the_field(
     base: dict[str, Any], data: st.DataObject
 ) -> None:
     doc = copy.deepcopy(base)
-    numbers = [p for p in _paths(doc)[1:] if type(_at(doc, p)) in (int, float)]  # not bools
+    numbers = [p for p in paths(doc)[1:] if type(at(doc, p)) in (int, float)]  # not bools
     for _ in range(data.draw(st.integers(1, 3))):
         path = data.draw(st.sampled_from(numbers))
-        _at(doc, path[:-1])[path[-1]] = data.draw(extremes)
+        at(doc, path[:-1])[path[-1]] = data.draw(extremes)
     loads_or_refuses(doc)
 
 

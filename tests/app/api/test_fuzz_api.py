@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import copy
+import json
 import struct
 from collections.abc import Iterator
 from typing import Any
@@ -16,15 +17,13 @@ import numpy as np
 import pytest
 import trimesh
 from fastapi.testclient import TestClient
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from app.api import ApiSettings, create_api
 from app.api.pool import WARM_UP_SCENE
+from tests.fuzzing import SETTINGS, json_values, paths, replace_or_delete
 
-SETTINGS = settings(
-    derandomize=True, database=None, deadline=None, suppress_health_check=list(HealthCheck)
-)
 VALID: dict[str, Any] = {
     "scene": WARM_UP_SCENE,
     "waypoints": [[0.25, -0.1, 2.97], {"point": [0.25, 0.1, 2.97], "direction": [0, 0, 1]}],
@@ -37,23 +36,20 @@ VALID: dict[str, Any] = {
     "verify": False,
 }
 
-scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-(10**15), 10**15), st.floats(), st.text(max_size=10)
-)
-json_values = st.recursive(
-    scalars,
-    lambda inner: st.one_of(
-        st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=8), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
-
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[TestClient]:
     settings = ApiSettings(workers=1, max_steps=400, max_body_bytes=2**20)
     with TestClient(create_api(settings), raise_server_exceptions=False) as c:
         yield c
+
+
+def post(client: TestClient, route: str, body: Any) -> Any:
+    """POST ``body`` as Python's json writes it (NaN and Infinity included: the server
+    must refuse them by validation, naming the field)."""
+    return client.post(
+        route, content=json.dumps(body), headers={"content-type": "application/json"}
+    )
 
 
 def answered(r: Any) -> int:
@@ -67,21 +63,10 @@ def answered(r: Any) -> int:
     return int(r.status_code)
 
 
-def _paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    out = [prefix]
-    if isinstance(doc, dict):
-        for k, v in doc.items():
-            out += _paths(v, (*prefix, k))
-    elif isinstance(doc, list):
-        for i, v in enumerate(doc):
-            out += _paths(v, (*prefix, i))
-    return out
-
-
 @settings(SETTINGS, max_examples=60)
 @given(st.sampled_from(["/plan", "/plans", "/jobs"]), json_values)
 def test_any_json_body_is_never_a_server_error(client: TestClient, route: str, body: Any) -> None:
-    answered(client.post(route, json=body))
+    answered(post(client, route, body))
 
 
 @settings(SETTINGS, max_examples=40)
@@ -96,18 +81,11 @@ def test_a_valid_body_with_any_part_replaced_is_never_a_server_error(
     client: TestClient, data: st.DataObject, value: Any, delete: bool, how: str
 ) -> None:
     body = copy.deepcopy(VALID)
-    path = data.draw(st.sampled_from(_paths(body)[1:]))
-    parent = body
-    for k in path[:-1]:
-        parent = parent[k]
-    if delete and isinstance(parent, dict):
-        del parent[path[-1]]
-    else:
-        parent[path[-1]] = value
+    replace_or_delete(body, data.draw(st.sampled_from(paths(body)[1:])), value, delete)
     if how == "plan":
-        answered(client.post("/plan", json=body))
+        answered(post(client, "/plan", body))
         return
-    r = client.post("/plans" if how == "batch" else "/jobs", json={"items": [body]})
+    r = post(client, "/plans" if how == "batch" else "/jobs", {"items": [body]})
     if answered(r) == 200:
         (item,) = r.json()["items"]
         assert item["status_code"] is None or item["status_code"] < 500, item
