@@ -8,7 +8,12 @@ and refuse anything that escapes them (:func:`resolve_inside`).
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -66,8 +71,23 @@ def resolve_inside(folder: Path, name: str | os.PathLike[str], what: str = "file
     return path
 
 
+#: A robot reference that names a staged copy in the robot cache (:func:`stage_robot`):
+#: ``@`` and the hex digest of its files. Only ff3d writes them; scene files never do.
+STAGED = "@"
+
+
 def robot_urdf(name: str) -> Path:
-    """The URDF of a robot folder in ``robots/`` (``denso_vs6556`` -> ``.../denso_vs6556.urdf``)."""
+    """The URDF a robot reference names: a robot folder in ``robots/`` (``denso_vs6556``
+    -> ``.../denso_vs6556.urdf``) or a file inside it, or a staged copy (``@<digest>``,
+    :func:`stage_robot`)."""
+    if name.startswith(STAGED):
+        key = name[len(STAGED) :]
+        if len(key) != 64 or any(c not in "0123456789abcdef" for c in key):
+            raise Escapes(f"robot {name!r}: not a staged robot's reference")
+        urdf = robot_cache_dir() / key / STAGED_URDF
+        if not urdf.is_file():
+            raise NotFound(f"robot {name!r}: no such staged robot (the cache was cleared?)")
+        return urdf
     folder = resolve_inside(robots_dir(), name, "robot")
     if folder.is_file():
         return folder
@@ -75,6 +95,170 @@ def robot_urdf(name: str) -> Path:
     if not urdfs:
         raise NotFound(f"robot {name!r}: no .urdf file in robots/{name}/")
     return urdfs[0]
+
+
+# ---------------------------------------------------------------------------------------
+# a URDF's mesh files
+
+
+@dataclass(frozen=True)
+class MeshSearch:
+    """Where the mesh URIs of one URDF may point.
+
+    Attributes:
+        urdf_dir: the URDF's folder (relative names start there).
+        root: the folder every mesh file must lie in (the scene's folder for a URDF named
+            by a scene file, ``robots/`` for a robot there); ``robots/`` is allowed too.
+        packages: ``package://NAME/...`` -> ``FOLDER/...`` for the names given.
+    """
+
+    urdf_dir: Path
+    root: Path
+    packages: tuple[tuple[str, Path], ...] = ()
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def _allowed(path: Path, search: MeshSearch) -> bool:
+    return _inside(path, search.root.resolve()) or _inside(path, robots_dir())
+
+
+def resolve_mesh_uri(uri: str, search: MeshSearch) -> Path:
+    """The file a URDF mesh URI names.
+
+    ``package://NAME/REST``: ``FOLDER/REST`` when ``packages`` maps NAME, else ``REST``
+    looked up from the URDF's folder upwards (a ROS package keeps ``urdf/`` and
+    ``meshes/`` side by side) up to ``root``, then in ``robots/NAME/`` and ``robots/``.
+    ``file://PATH`` and plain names: PATH (relative to the URDF's folder unless
+    absolute). The file must exist and lie inside ``root`` or ``robots/``.
+
+    Raises:
+        Escapes: an unsupported scheme, or a file outside the allowed folders.
+        NotFound: nothing there (the message says where it looked).
+    """
+    if not uri or "\x00" in uri:
+        raise Escapes(f"mesh {uri!r}: empty or invalid name")
+    if uri.startswith("package://"):
+        return _package_file(uri, search)
+    name = uri.removeprefix("file://")
+    if "://" in name:
+        raise Escapes(f"mesh {uri!r}: only package://, file:// and file names are supported")
+    path = (search.urdf_dir / name).resolve()
+    if not _allowed(path, search):
+        raise Escapes(f"mesh {uri!r}: {path} is outside the folders a robot may read")
+    if not path.is_file():
+        raise NotFound(f"mesh {uri!r}: no such file ({path})")
+    return path
+
+
+def _package_file(uri: str, search: MeshSearch) -> Path:
+    package, _, rest = uri.removeprefix("package://").partition("/")
+    if not package or not rest or Path(rest).is_absolute():
+        raise Escapes(f"mesh {uri!r}: expected package://NAME/PATH")
+    mapped = dict(search.packages)
+    if package in mapped:
+        folder = mapped[package].resolve()
+        path = (folder / rest).resolve()
+        if not _inside(path, folder):
+            raise Escapes(f"mesh {uri!r}: leaves the folder of package {package!r}")
+        if not path.is_file():
+            raise NotFound(f"mesh {uri!r}: no {rest} in package {package!r} ({folder})")
+        return path
+    tried: list[Path] = []
+    root = search.root.resolve()
+    folder = search.urdf_dir.resolve()
+    while _inside(folder, root):
+        tried.append(folder)
+        if folder == root:
+            break
+        folder = folder.parent
+    tried += [robots_dir() / package, robots_dir()]
+    for folder in tried:
+        path = (folder / rest).resolve()
+        if _allowed(path, search) and path.is_file():
+            return path
+    raise NotFound(
+        f"mesh {uri!r}: package {package!r} not found: no {rest} in "
+        + ", ".join(str(f) for f in tried[:4])
+        + (" ..." if len(tried) > 4 else "")
+        + " (map it with robot.packages: {"
+        + package
+        + ": FOLDER})"
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# the robot cache: robots that are not in robots/, staged as files ff3d wrote
+
+#: The URDF of a staged robot, at the top of its cache folder.
+STAGED_URDF = "robot.urdf"
+
+
+def robot_cache_dir() -> Path:
+    """Where staged robots are kept (``FF3D_CACHE``/robots, default a folder of this user's
+    in the system's temporary folder)."""
+    env = os.environ.get("FF3D_CACHE")
+    base = Path(env) if env else Path(tempfile.gettempdir()) / f"ff3d-{os.getuid()}"
+    folder = base / "robots"
+    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    return folder.resolve()
+
+
+def checked_relative(name: str) -> str:
+    """``name`` as a clean relative POSIX name; :class:`Escapes` for an absolute one or one
+    with ``..``."""
+    parts = Path(name).parts
+    if not name or Path(name).is_absolute() or ".." in parts or "\x00" in name or not parts:
+        raise Escapes(f"file {name!r}: a relative name inside the robot is needed")
+    return Path(*parts).as_posix()
+
+
+def staged_key(files: Iterable[tuple[str, bytes]]) -> str:
+    """The cache key of a robot's files (their names and bytes)."""
+    h = hashlib.sha256()
+    for name, data in sorted(files):
+        h.update(name.encode())
+        h.update(len(data).to_bytes(8, "little"))
+        h.update(data)
+    return h.hexdigest()
+
+
+def stage_files(files: Mapping[str, bytes]) -> Path:
+    """Write files (relative names -> bytes) into the robot cache, in a folder named by
+    the digest of their content, once (atomically: a folder is complete or absent);
+    that folder."""
+    clean = {checked_relative(k): v for k, v in files.items()}
+    cache_dir = robot_cache_dir()
+    folder = cache_dir / staged_key(clean.items())
+    if folder.is_dir():
+        return folder
+    tmp = Path(tempfile.mkdtemp(prefix=".staging-", dir=cache_dir))
+    try:
+        for name, data in clean.items():
+            target = tmp / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        try:
+            os.rename(tmp, folder)
+        except OSError:  # another process staged the same files meanwhile
+            if not folder.is_dir():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return folder
+
+
+def stage_robot(urdf: bytes) -> str:
+    """Stage a URDF whose mesh URIs are already resolved (absolute paths); its reference
+    (``@<digest>``, which :func:`robot_urdf` resolves)."""
+    return STAGED + stage_files({STAGED_URDF: urdf}).name
+
+
+def staged_folder(reference: str) -> Path:
+    """The cache folder of a staged robot's reference."""
+    return robot_urdf(reference).parent
 
 
 def list_robots() -> list[str]:

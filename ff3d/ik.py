@@ -1,10 +1,21 @@
-"""Analytic inverse kinematics for Ortho-Parallel-Wrist (OPW) arms.
+"""Inverse kinematics of any serial arm of 6 revolute joints: closed form where the arm is
+an Ortho-Parallel-Wrist (OPW) arm, compiled numeric IK otherwise.
 
 The closed form is Brandstötter, Angerer and Hofbaur (2014), "An analytical solution of
 the inverse kinematics problem of industrial serial manipulators with an ortho-parallel
 basis and a spherical wrist": up to 8 solutions per flange pose. The seven OPW
-parameters (a1, a2, b, c1, c2, c3, c4) are derived from the URDF's joint geometry
-(:func:`opw_parameters`), and an arm that is not OPW is refused.
+parameters (a1, a2, b, c1, c2, c3, c4), each joint's sign correction and zero offset (as
+the ROS-Industrial ``opw_kinematics`` package describes them: OPW angle = joint angle *
+sign - offset), the OPW base frame on J1's axis and the flange's pose on the OPW flange
+are *fitted* to the URDF's joint geometry in its zero pose, whatever that pose is
+(straight up, forearm horizontal, negative axes, shoulder offset b != 0)
+(:func:`fit_opw`), and trusted only once the OPW forward kinematics reproduces the
+chain's at random configurations to 1e-9 m and 1e-9 rad (:func:`opw_parameters`).
+
+Any other arm (an offset wrist, a J6 off the wrist centre, a UR-style arm) gets the
+numeric IK of :mod:`ff3d._ik_numeric` (Levenberg-Marquardt, warm-started from the
+previous step). :class:`IKSolver` picks whichever fits and says which (``kind``); the
+planner's kernel calls :func:`ik_nearest_nb`, which dispatches on it.
 
 Selection (paper eq. 19): the in-limit solution nearest to the previous configuration in
 a weighted joint distance (weights 1/velocity limit: time to get there), choosing for each
@@ -21,6 +32,19 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ff3d import _ik_numeric as numeric
+from ff3d._ik_common import (
+    IK_JOINT_LIMIT,
+    IK_NOT_FINITE,
+    IK_NOT_ORTHONORMAL,
+    IK_OK,
+    IK_REASONS,
+    IK_SINGULAR,
+    IK_UNREACHABLE,
+    limit_violation,
+    pose_status,
+    wrap_into_limits,
+)
 from ff3d.errors import (
     IKError,
     InvalidPoseError,
@@ -30,10 +54,14 @@ from ff3d.errors import (
     UnreachableError,
 )
 from ff3d.robot import Robot
-from ff3d.transforms import ORTHONORMAL_TOL, FloatArray
+from ff3d.transforms import FloatArray
 
-#: Geometry tolerance for deriving OPW parameters from a URDF (m and unit vectors).
+#: Geometry tolerance for fitting OPW parameters to a URDF (m, and unit vectors).
 OPW_GEOMETRY_TOL = 1e-9
+#: The fit is trusted only if OPW's FK equals the chain's to this (m, and rad) ...
+OPW_CONFIRM_TOL = 1e-9
+#: ... at this many random in-limit configurations.
+OPW_CONFIRM_CONFIGURATIONS = 256
 #: |sin J5| below which the wrist is treated as singular (J4 kept, J6 takes the rest).
 WRIST_SINGULAR_SIN = 1e-10
 #: Wrist-centre distance from the J1 axis below which J1 is free (m).
@@ -41,33 +69,47 @@ SHOULDER_SINGULAR_M = 1e-12
 #: acos arguments beyond +-1 by less than this count as on the boundary of the workspace.
 ACOS_SLACK = 1e-10
 
-# status codes shared with the planner kernel
-IK_OK = 0
-IK_NOT_FINITE = 1
-IK_NOT_ORTHONORMAL = 2
-IK_UNREACHABLE = 3
-IK_JOINT_LIMIT = 4
-IK_SINGULAR = 5
-IK_REASONS = {
-    IK_OK: "ok",
-    IK_NOT_FINITE: "invalid pose",
-    IK_NOT_ORTHONORMAL: "invalid pose",
-    IK_UNREACHABLE: "out of reach",
-    IK_JOINT_LIMIT: "joint limit",
-    IK_SINGULAR: "singular",
-}
+#: ``IKSolver.kind``: the closed form, or the numeric IK.
+KIND_OPW, KIND_NUMERIC = "opw", "numeric"
+_KIND_CODE = {KIND_OPW: 0, KIND_NUMERIC: 1}
+
+__all__ = [
+    "IK_JOINT_LIMIT",
+    "IK_NOT_FINITE",
+    "IK_NOT_ORTHONORMAL",
+    "IK_OK",
+    "IK_REASONS",
+    "IK_SINGULAR",
+    "IK_UNREACHABLE",
+    "KIND_NUMERIC",
+    "KIND_OPW",
+    "IKSolver",
+    "NotOPWError",
+    "OPWParameters",
+    "fit_opw",
+    "ik_all_nb",
+    "ik_nearest_nb",
+    "opw_parameters",
+]
 
 
 class NotOPWError(RobotModelError):
     """The arm's joint geometry is not of the ortho-parallel, spherical-wrist class."""
 
 
+Matrix = tuple[tuple[float, ...], ...]
+_EYE: Matrix = tuple(tuple(float(v) for v in row) for row in np.eye(4))
+
+
 @dataclass(frozen=True)
 class OPWParameters:
-    """The OPW description of an arm (m), with per-joint sign flips and zero offsets (rad).
+    """The OPW description of an arm (m), with per-joint sign corrections and zero
+    offsets (rad): the OPW angle of joint i is ``q_i * signs[i] - offsets[i]``.
 
-    ``R_opw_flange`` is the flange frame's orientation in the zero pose relative to the
-    base (identity for the Denso URDF): IK works on ``T_base_flange @ R_opw_flange^T``.
+    ``T_root_opw`` is the OPW base frame in the URDF's root frame (its z axis along J1,
+    its origin on J1's axis); ``T_opwflange_tip`` is the URDF's flange (the tip link) on
+    OPW's flange frame (its origin on J6's axis, c4 from the wrist centre). Both are the
+    identity for the Denso VS-6556.
     """
 
     a1: float
@@ -79,11 +121,8 @@ class OPWParameters:
     c4: float
     signs: tuple[float, ...] = (1.0,) * 6
     offsets: tuple[float, ...] = (0.0,) * 6
-    R_opw_flange: tuple[tuple[float, ...], ...] = (
-        (1.0, 0.0, 0.0),
-        (0.0, 1.0, 0.0),
-        (0.0, 0.0, 1.0),
-    )
+    T_root_opw: Matrix = _EYE
+    T_opwflange_tip: Matrix = _EYE
 
     def as_array(self) -> FloatArray:
         return np.array([self.a1, self.a2, self.b, self.c1, self.c2, self.c3, self.c4])
@@ -93,100 +132,253 @@ class OPWParameters:
         """Largest distance from the shoulder axis (J2) to the wrist centre."""
         return self.c2 + math.hypot(self.a2, self.c3)
 
+    def forward(self, q: ArrayLike) -> FloatArray:
+        """The tip's pose in the root frame ``(..., 4, 4)`` for joint angles ``q`` ``(...,
+        6)``: OPW's forward kinematics (the inverse of the closed form)."""
+        t = np.asarray(q, dtype=np.float64) * np.array(self.signs) - np.array(self.offsets)
+        t1, t2, t3, t4, t5, t6 = np.moveaxis(t, -1, 0)
+        k, psi3 = math.hypot(self.a2, self.c3), math.atan2(self.a2, self.c3)
+        r = self.c2 * np.sin(t2) + k * np.sin(t2 + t3 + psi3) + self.a1
+        h = self.c2 * np.cos(t2) + k * np.cos(t2 + t3 + psi3)
+        R = _rz(t1) @ _ry(t2 + t3) @ _rz(t4) @ _ry(t5) @ _rz(t6)
+        T = np.zeros((*t.shape[:-1], 4, 4))
+        T[..., :3, :3] = R
+        c1, s1 = np.cos(t1), np.sin(t1)
+        T[..., 0, 3] = c1 * r - s1 * self.b + self.c4 * R[..., 0, 2]
+        T[..., 1, 3] = s1 * r + c1 * self.b + self.c4 * R[..., 1, 2]
+        T[..., 2, 3] = self.c1 + h + self.c4 * R[..., 2, 2]
+        T[..., 3, 3] = 1.0
+        return np.array(self.T_root_opw) @ T @ np.array(self.T_opwflange_tip)
 
-def _axis_sign(v: FloatArray, ref: tuple[float, float, float], what: str) -> float:
-    d = float(np.dot(v, ref))
-    if abs(abs(d) - 1.0) > OPW_GEOMETRY_TOL:
-        raise NotOPWError(
-            f"not an OPW arm: {what} is {np.round(v, 6).tolist()} in the zero pose, expected +-{list(ref)}"
-        )
-    return 1.0 if d > 0 else -1.0
+
+def _rz(t: FloatArray) -> FloatArray:
+    c, s = np.cos(t), np.sin(t)
+    R = np.zeros((*np.shape(t), 3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def _ry(t: FloatArray) -> FloatArray:
+    c, s = np.cos(t), np.sin(t)
+    R = np.zeros((*np.shape(t), 3, 3))
+    R[..., 0, 0], R[..., 0, 2], R[..., 2, 0], R[..., 2, 2], R[..., 1, 1] = c, s, -s, c, 1.0
+    return R
+
+
+# ---------------------------------------------------------------------------------------
+# fitting OPW parameters to a URDF
+
+
+@dataclass(frozen=True)
+class _Axes:
+    """The joint axes in the zero pose, root frame: a point on each ``o`` (6, 3), unit
+    directions ``a`` (6, 3), and the tip's pose ``T_tip`` (4, 4)."""
+
+    o: FloatArray
+    a: FloatArray
+    T_tip: FloatArray
+
+
+def zero_pose_axes(robot: Robot) -> _Axes:
+    """Where the joint axes are in the zero pose (root frame)."""
+    base = robot.with_base_pose(np.eye(4))
+    Ts = base.fk(np.zeros(robot.n_joints))
+    origins, axes = [], []
+    for i in range(base.n_links):
+        if base.joint_of_link[i] < 0:
+            continue
+        T_joint = (Ts[i - 1] if i > 0 else np.eye(4)) @ base.Ts_parent_joint[i]
+        origins.append(T_joint[:3, 3])
+        axes.append(T_joint[:3, :3] @ base.axes[i])
+    return _Axes(np.array(origins), np.array(axes), Ts[-1])
+
+
+def line_feet(p1, d1, p2, d2) -> tuple[FloatArray, FloatArray, float, bool]:
+    """The closest points of the lines ``p1 + s d1`` and ``p2 + t d2`` (unit directions),
+    their distance and whether the lines are parallel (then: ``p1`` and its foot)."""
+    w = p1 - p2
+    b, d, e = float(d1 @ d2), float(d1 @ w), float(d2 @ w)
+    den = 1.0 - b * b
+    if den < OPW_GEOMETRY_TOL**2:
+        f2 = p2 + e * d2
+        return p1, f2, float(np.linalg.norm(p1 - f2)), True
+    s, t = (b * e - d) / den, (e - b * d) / den
+    f1, f2 = p1 + s * d1, p2 + t * d2
+    return f1, f2, float(np.linalg.norm(f1 - f2)), False
+
+
+def _require(ok: bool, what: str) -> None:
+    if not ok:
+        raise NotOPWError(f"not an OPW arm: {what}")
+
+
+def _clean(T: FloatArray) -> Matrix:
+    """A fitted constant transform with its rounding noise (< 1e-12) removed."""
+    out = np.array(T, dtype=np.float64)
+    for v in (0.0, 1.0, -1.0):
+        out[np.abs(out - v) < 1e-12] = v
+    return tuple(tuple(float(x) for x in row) for row in out)
+
+
+def _sign_nearest(angle_of, s_first: float = 1.0) -> tuple[float, float]:
+    """The sign (+1 or -1) whose angle ``angle_of(sign)`` is smallest in size, +1 on a
+    tie; ``(sign, angle)``."""
+    options = [(abs(angle_of(s)), -s * s_first, s, angle_of(s)) for s in (1.0, -1.0)]
+    _, _, s, t = min(options)
+    return s, t
+
+
+def fit_opw(robot: Robot) -> OPWParameters:
+    """OPW parameters, signs and offsets fitted to the arm's zero-pose joint geometry.
+
+    Whatever the zero pose and the axis directions: the OPW base frame is put on J1's
+    axis (its z along J1, the root's z if that is J1's line), the arm plane through J2's
+    and J3's axes (parallel, perpendicular to J1), the forearm along J4 (perpendicular to
+    them), the wrist centre where J4, J5 and J6 meet; the zero offsets are the OPW angles
+    of the URDF's zero pose. Raises :class:`NotOPWError` naming the first condition that
+    fails (and by how much). Not yet trusted: see :func:`opw_parameters`.
+    """
+    _require(robot.n_joints == 6, f"{robot.n_joints} revolute joints, need 6")
+    zp = zero_pose_axes(robot)
+    o, a, tol = zp.o, zp.a, OPW_GEOMETRY_TOL
+    ez = np.array([0.0, 0.0, 1.0])
+    z = ez if abs(abs(float(a[0] @ ez)) - 1.0) <= tol else a[0]
+    s1 = 1.0 if a[0] @ z > 0 else -1.0
+    origin = o[0] + float(-o[0] @ a[0]) * a[0]
+    x_ref = np.array([1.0, 0.0, 0.0]) - z[0] * z
+    if np.linalg.norm(x_ref) < 0.5:
+        x_ref = np.array([0.0, 1.0, 0.0]) - z[1] * z
+    x_ref = x_ref / np.linalg.norm(x_ref)
+    y_ref = np.cross(z, x_ref)
+    dev = abs(float(a[1] @ z))
+    _require(dev <= tol, f"joint 2's axis is not perpendicular to joint 1's (cos {dev:.3g})")
+    _, p2, _, _ = line_feet(o[0], a[0], o[1], a[1])
+    yp, s2 = a[1].copy(), 1.0
+    xp = np.cross(yp, z)
+    a1 = float((p2 - origin) @ xp)
+    if a1 < -tol:
+        yp, xp, s2, a1 = -yp, -xp, -1.0, -a1
+    c1 = float((p2 - origin) @ z)
+
+    def plane(p: FloatArray) -> FloatArray:  # coordinates in the arm plane (x', z)
+        d = p - origin
+        return np.array([float(d @ xp), float(d @ z)])
+
+    dev = float(np.linalg.norm(np.cross(a[2], yp)))
+    _require(dev <= tol, f"joint 3's axis is not parallel to joint 2's (sin {dev:.3g})")
+    s3 = 1.0 if a[2] @ yp > 0 else -1.0
+    u2, u3 = np.array([a1, c1]), plane(o[2])
+    c2 = float(np.hypot(*(u3 - u2)))
+    _require(c2 > tol, "joints 2 and 3 lie on one line")
+    phi2 = math.atan2(*(u3 - u2))
+    wrist = _fit_wrist(zp, yp, xp, z, origin, plane, u3, phi2)
+    theta = math.atan2(float(xp @ y_ref), float(xp @ x_ref))
+    T_root_opw = np.eye(4)
+    T_root_opw[:3, :3] = np.column_stack([x_ref, y_ref, z])
+    T_root_opw[:3, 3] = origin
+    params = OPWParameters(
+        a1=a1, a2=wrist["a2"], b=wrist["b"], c1=c1, c2=c2, c3=wrist["c3"], c4=wrist["c4"],
+        signs=(s1, s2, s3, *wrist["signs"]),
+        offsets=tuple(0.0 - t for t in (theta, phi2, wrist["t3"], *wrist["t456"])),
+        T_root_opw=_clean(T_root_opw),
+    )  # fmt: skip
+    T_opw_tip0 = params.forward(np.zeros(6))
+    T_flange = np.linalg.inv(T_opw_tip0) @ zp.T_tip
+    return OPWParameters(**{**params.__dict__, "T_opwflange_tip": _clean(T_flange)})
+
+
+def _fit_wrist(zp: _Axes, yp, xp, z, origin, plane, u3, phi2) -> dict:
+    """The forearm and the spherical wrist: a2, b, c3, c4, the signs of J4-J6 and the
+    OPW angles of J3-J6 in the zero pose."""
+    o, a, tol = zp.o, zp.a, OPW_GEOMETRY_TOL
+    dev = abs(float(a[3] @ yp))
+    _require(dev <= tol, f"joint 4's axis is not perpendicular to joints 2 and 3 (cos {dev:.3g})")
+    W, _, d45, parallel = line_feet(o[3], a[3], o[4], a[4])
+    _require(not parallel, "joints 4 and 5 are parallel (no spherical wrist)")
+    _require(
+        d45 <= tol, f"joints 4 and 5 miss each other by {d45 * 1e3:.3f} mm (no spherical wrist)"
+    )
+    for i, j in ((3, 4), (4, 5)):
+        dev = abs(float(a[i] @ a[j]))
+        _require(dev <= tol, f"joint {j + 1} is not perpendicular to joint {i + 1} (cos {dev:.3g})")
+    d6 = float(np.linalg.norm(np.cross(W - o[5], a[5])))
+    _require(d6 <= tol, f"joint 6's axis misses the wrist centre by {d6 * 1e3:.3f} mm")
+    v = plane(W) - u3
+    f, s4 = a[3].copy(), 1.0
+    if v @ np.array([f @ xp, f @ z]) < -tol:
+        f, s4 = -f, -1.0
+    fin = np.array([float(f @ xp), float(f @ z)])
+    t23 = math.atan2(fin[0], fin[1])
+    s5, t4 = _sign_nearest(lambda s: math.atan2(np.cross(yp, s * a[4]) @ f, yp @ (s * a[4])))
+    g = s5 * a[4]
+    s6, t5 = _sign_nearest(lambda s: math.atan2(np.cross(f, s * a[5]) @ g, f @ (s * a[5])))
+    return {
+        "a2": float(v @ np.array([math.cos(t23), -math.sin(t23)])),
+        "b": float((W - origin) @ yp),
+        "c3": float(v @ fin),
+        "c4": float((zp.T_tip[:3, 3] - W) @ (s6 * a[5])),
+        "signs": (s4, s5, s6),
+        "t3": t23 - phi2,
+        "t456": (t4, t5, 0.0),
+    }
+
+
+_FITS: dict[bytes, OPWParameters | NotOPWError] = {}
+
+
+def _chain_key(robot: Robot) -> bytes:
+    return b"".join(
+        np.ascontiguousarray(x).tobytes()
+        for x in (robot.Ts_parent_joint, robot.axes, robot.joint_of_link, robot.lower, robot.upper)
+    )
 
 
 def opw_parameters(robot: Robot) -> OPWParameters:
-    """Derive the OPW parameters from the arm's zero-pose joint geometry.
+    """The arm's OPW description (:func:`fit_opw`), trusted only after checking it: OPW's
+    forward kinematics equals the chain's at :data:`OPW_CONFIRM_CONFIGURATIONS` random
+    in-limit configurations to :data:`OPW_CONFIRM_TOL` (m and rad), and the closed form
+    recovers every one of 16 of them. Cached per chain.
 
-    The zero pose must be OPW's (J1 vertical through the base origin, J2 and J3 along the
-    base y axis, the arm straight up, J4 and J6 vertical, J5 along y, J4-J6 meeting at the
-    wrist centre). Anything else raises :class:`NotOPWError` saying which condition fails.
+    Raises:
+        NotOPWError: saying which condition fails (or by how much the fit is off).
     """
-    if robot.n_joints != 6:
-        raise NotOPWError(f"not an OPW arm: {robot.n_joints} revolute joints, need 6")
+    key = _chain_key(robot)
+    if key not in _FITS:
+        try:
+            _FITS[key] = _confirmed(robot, fit_opw(robot))
+        except NotOPWError as e:
+            _FITS[key] = e
+    fit = _FITS[key]
+    if isinstance(fit, NotOPWError):
+        raise NotOPWError(fit.message)
+    return fit
+
+
+def _confirmed(robot: Robot, params: OPWParameters) -> OPWParameters:
     base = robot.with_base_pose(np.eye(4))
-    Ts = base.fk(np.zeros(6))
-    origins, axes = [], []
-    for i in range(base.n_links):
-        j = base.joint_of_link[i]
-        if j < 0:
-            continue
-        T_joint = Ts[i - 1] @ base.Ts_parent_joint[i]  # joint frame before its rotation
-        origins.append(T_joint[:3, 3])
-        axes.append(T_joint[:3, :3] @ base.axes[i])
-    o, a = np.array(origins), np.array(axes)
-    z, y = (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)
-    signs = (
-        _axis_sign(a[0], z, "joint 1's axis"),
-        _axis_sign(a[1], y, "joint 2's axis"),
-        _axis_sign(a[2], y, "joint 3's axis"),
-        _axis_sign(a[3], z, "joint 4's axis (the forearm, arm straight up)"),
-        _axis_sign(a[4], y, "joint 5's axis"),
-        _axis_sign(a[5], z, "joint 6's axis"),
-    )
-    tol = OPW_GEOMETRY_TOL
-    if np.hypot(o[0, 0], o[0, 1]) > tol:
-        raise NotOPWError(
-            f"not an OPW arm: joint 1's axis does not pass through the base origin (at {o[0, :2].tolist()})"
-        )
-    if abs(o[2, 0] - o[1, 0]) > tol:
-        raise NotOPWError(
-            "not an OPW arm: joints 2 and 3 are not one above the other in the zero pose"
-        )
-    wrist = np.array([o[3, 0], o[3, 1], o[4, 2]])
-    if abs(o[4, 0] - o[3, 0]) > tol or abs(o[5, 0] - o[3, 0]) > tol or abs(o[5, 1] - o[3, 1]) > tol:
-        raise NotOPWError(
-            "not an OPW arm: joints 4, 5 and 6 do not meet in one point (no spherical wrist)"
-        )
-    T_flange = Ts[-1]
-    if np.abs(T_flange[:2, 3] - wrist[:2]).max() > tol:
-        raise NotOPWError("not an OPW arm: the flange is not on joint 6's axis")
-    params = OPWParameters(
-        a1=float(o[1, 0]),
-        a2=float(wrist[0] - o[2, 0]),
-        b=float(wrist[1]),
-        c1=float(o[1, 2]),
-        c2=float(o[2, 2] - o[1, 2]),
-        c3=float(wrist[2] - o[2, 2]),
-        c4=float(T_flange[2, 3] - wrist[2]),
-        signs=signs,
-        R_opw_flange=tuple(tuple(float(v) for v in row) for row in T_flange[:3, :3]),
-    )
-    # The final word: the derived parameters must reproduce the chain.
     rng = np.random.default_rng(0)
+    Q = np.vstack([np.zeros(6), base.random_configurations(OPW_CONFIRM_CONFIGURATIONS, rng)])
+    chain = base.fk(Q)[:, -1]
+    opw = params.forward(Q)
+    dp = float(np.abs(chain[:, :3, 3] - opw[:, :3, 3]).max())
+    dR = float(np.abs(chain[:, :3, :3] - opw[:, :3, :3]).max())
+    _require(
+        dp <= OPW_CONFIRM_TOL and dR <= OPW_CONFIRM_TOL,
+        f"the fitted OPW parameters miss the chain's forward kinematics by {dp:.3g} m, "
+        f"{dR:.3g} in rotation",
+    )
     solver = IKSolver(base, params=params)
-    for q in base.random_configurations(16, rng):
-        sols = solver.solve_all(base.fk(q)[-1], wrap_near=q)
-        if len(sols) == 0 or np.abs(sols - q).max(axis=1).min() > 1e-6:
-            raise NotOPWError(
-                "not an OPW arm: the derived OPW parameters do not reproduce the chain's FK"
-            )
+    for q, T in zip(Q[1:17], chain[1:17]):
+        sols = solver.solve_all(T, wrap_near=q)
+        _require(
+            len(sols) > 0 and float(np.abs(sols - q).max(axis=1).min()) <= 1e-6,
+            "the closed form does not recover the chain's configurations",
+        )
     return params
 
 
-@nb.njit(cache=True)
-def _wrap_into_limits(theta, lo, hi, near):  # pragma: no cover - compiled
-    """The angle ``theta + 2 pi k`` within [lo, hi] nearest to ``near``; NaN if none."""
-    two_pi = 2.0 * math.pi
-    k0 = math.floor((near - theta) / two_pi + 0.5)
-    best = math.nan
-    best_d = math.inf
-    for dk in (-1.0, 0.0, 1.0, -2.0, 2.0):
-        t = theta + (k0 + dk) * two_pi
-        if t >= lo - 1e-12 and t <= hi + 1e-12:
-            d = abs(t - near)
-            if d < best_d:
-                best_d = d
-                best = min(hi, max(lo, t))
-    return best
+# ---------------------------------------------------------------------------------------
+# the compiled closed form
 
 
 @nb.njit(cache=True)
@@ -332,67 +524,49 @@ def opw_solutions_nb(params, R, p, q_prev, has_prev, sols, ok, info):  # pragma:
     return singular_free
 
 
-@nb.njit(cache=True)
-def _pose_status(T):  # pragma: no cover - compiled
-    for r in range(4):
-        for c in range(4):
-            if not math.isfinite(T[r, c]):
-                return IK_NOT_FINITE
-    err = 0.0
-    for a in range(3):
-        for b in range(3):
-            d = T[0, a] * T[0, b] + T[1, a] * T[1, b] + T[2, a] * T[2, b]
-            if a == b:
-                d -= 1.0
-            err = max(err, abs(d))
-    det = (
-        T[0, 0] * (T[1, 1] * T[2, 2] - T[1, 2] * T[2, 1])
-        - T[0, 1] * (T[1, 0] * T[2, 2] - T[1, 2] * T[2, 0])
-        + T[0, 2] * (T[1, 0] * T[2, 1] - T[1, 1] * T[2, 0])
-    )
-    if err > ORTHONORMAL_TOL or abs(det - 1.0) > ORTHONORMAL_TOL:
-        return IK_NOT_ORTHONORMAL
-    return IK_OK
-
-
 @nb.njit(cache=True, inline="always")
-def _opw_pose(T_base_world, R_opw_flange, T_world_flange, R, p):  # pragma: no cover
-    """The flange pose in the base frame, in OPW's flange orientation: ``R`` (3, 3) and
-    ``p`` (3,) of ``T_base_world @ T_world_flange @ R_opw_flange^T``."""
+def _opw_pose(T_opw_world, T_tip_opwflange, T_world_tip, R, p):  # pragma: no cover
+    """The OPW flange pose in the OPW base frame, ``R`` (3, 3) and ``p`` (3,) of
+    ``T_opw_world @ T_world_tip @ T_tip_opwflange``."""
     Tb = np.empty((4, 4))
     for r in range(4):
         for c in range(4):
             Tb[r, c] = (
-                T_base_world[r, 0] * T_world_flange[0, c]
-                + T_base_world[r, 1] * T_world_flange[1, c]
-                + T_base_world[r, 2] * T_world_flange[2, c]
-                + T_base_world[r, 3] * T_world_flange[3, c]
+                T_opw_world[r, 0] * T_world_tip[0, c]
+                + T_opw_world[r, 1] * T_world_tip[1, c]
+                + T_opw_world[r, 2] * T_world_tip[2, c]
+                + T_opw_world[r, 3] * T_world_tip[3, c]
             )
     for r in range(3):
         for c in range(3):
             R[r, c] = (
-                Tb[r, 0] * R_opw_flange[c, 0]
-                + Tb[r, 1] * R_opw_flange[c, 1]
-                + Tb[r, 2] * R_opw_flange[c, 2]
+                Tb[r, 0] * T_tip_opwflange[0, c]
+                + Tb[r, 1] * T_tip_opwflange[1, c]
+                + Tb[r, 2] * T_tip_opwflange[2, c]
             )
-        p[r] = Tb[r, 3]
+        p[r] = (
+            Tb[r, 0] * T_tip_opwflange[0, 3]
+            + Tb[r, 1] * T_tip_opwflange[1, 3]
+            + Tb[r, 2] * T_tip_opwflange[2, 3]
+            + Tb[r, 3]
+        )
 
 
 @nb.njit(cache=True)
 def ik_all_nb(ik_args, T_world_flange, wrap_near, has_prev, out, valid, info):  # pragma: no cover
-    """All solutions mapped into joint limits (wrapped near ``wrap_near``).
+    """All closed-form solutions mapped into joint limits (wrapped near ``wrap_near``).
 
-    ``ik_args`` is :meth:`IKSolver.kernel_args`. ``out`` (8, 6) receives the solutions,
-    ``valid`` (8,) which are usable. ``info``: [0] out-of-reach distance, [1] joint index
-    that broke a limit, [2] its value. Returns an IK status code.
+    ``ik_args`` is :meth:`IKSolver.kernel_args` of an OPW arm. ``out`` (8, 6) receives the
+    solutions, ``valid`` (8,) which are usable. ``info``: [0] out-of-reach distance, [1]
+    joint index that broke a limit, [2] its value. Returns an IK status code.
     """
-    params, signs, offsets, R_opw_flange, T_base_world, lower, upper, _ = ik_args
-    status = _pose_status(T_world_flange)
+    _, params, signs, offsets, T_tip_opwflange, T_opw_world, lower, upper, _, _ = ik_args
+    status = pose_status(T_world_flange)
     if status != IK_OK:
         return status
     R = np.empty((3, 3))
     p = np.empty(3)
-    _opw_pose(T_base_world, R_opw_flange, T_world_flange, R, p)
+    _opw_pose(T_opw_world, T_tip_opwflange, T_world_flange, R, p)
     raw_prev = np.empty(6)
     for j in range(6):
         raw_prev[j] = wrap_near[j] * signs[j] - offsets[j]
@@ -411,14 +585,11 @@ def ik_all_nb(ik_args, T_world_flange, wrap_near, has_prev, out, valid, info):  
         good = True
         for j in range(6):
             theta = (raw[i, j] + offsets[j]) * signs[j]
-            t = _wrap_into_limits(theta, lower[j], upper[j], wrap_near[j])
+            t = wrap_into_limits(theta, lower[j], upper[j], wrap_near[j])
             if math.isnan(t):
                 good = False
                 # how far outside the limits is the nearest wrap of this angle?
-                two_pi = 2.0 * math.pi
-                mid = 0.5 * (lower[j] + upper[j])
-                tw = theta + two_pi * math.floor((mid - theta) / two_pi + 0.5)
-                v = max(lower[j] - tw, tw - upper[j])
+                v, tw = limit_violation(theta, lower[j], upper[j])
                 if v < best_violation:
                     best_violation = v
                     info[1] = j
@@ -442,8 +613,24 @@ def ik_all_nb(ik_args, T_world_flange, wrap_near, has_prev, out, valid, info):  
 @nb.njit(cache=True)
 def ik_nearest_nb(ik_args, T_world_flange, q_prev, has_prev, q_out, info):  # pragma: no cover
     """The in-limit solution nearest to ``q_prev`` (weighted squared distance, the weights
-    of ``ik_args``) into ``q_out``."""
-    weights = ik_args[7]
+    of ``ik_args``) into ``q_out``: the closed form for an OPW arm, else the numeric IK
+    warm-started from ``q_prev`` (:func:`ff3d._ik_numeric.numeric_nearest_nb`)."""
+    weights = ik_args[8]
+    if ik_args[0] != 0:
+        status = pose_status(T_world_flange)
+        if status != IK_OK:
+            return status
+        return numeric.numeric_nearest_nb(
+            ik_args[9],
+            ik_args[6],
+            ik_args[7],
+            weights,
+            T_world_flange,
+            q_prev,
+            has_prev,
+            q_out,
+            info,
+        )
     sols = np.empty((8, 6))
     valid = np.empty(8, dtype=np.bool_)
     status = ik_all_nb(ik_args, T_world_flange, q_prev, has_prev, sols, valid, info)
@@ -466,20 +653,48 @@ def ik_nearest_nb(ik_args, T_world_flange, q_prev, has_prev, q_out, info):  # pr
     return IK_OK
 
 
+# ---------------------------------------------------------------------------------------
+# the solver
+
+
 class IKSolver:
-    """Analytic IK of an OPW arm's flange (the URDF's tip link) in the world frame.
+    """IK of an arm's flange (the URDF's tip link) in the world frame: the closed form if
+    the arm is OPW, else the compiled numeric IK.
 
     Args:
         robot: the arm; its base pose is taken into account.
         weights: per-joint weights of the selection distance (default 1/velocity limit).
-        params: OPW parameters (default: derived from the robot).
+        params: OPW parameters (default: fitted and confirmed, :func:`opw_parameters`).
+        method: ``"auto"`` (whichever fits), ``"opw"`` (refuse a non-OPW arm) or
+            ``"numeric"`` (the numeric IK even for an OPW arm).
+
+    Attributes:
+        kind: :data:`KIND_OPW` or :data:`KIND_NUMERIC`.
+        not_opw: why the closed form does not fit (numeric IK only).
     """
 
     def __init__(
-        self, robot: Robot, weights: ArrayLike | None = None, params: OPWParameters | None = None
+        self,
+        robot: Robot,
+        weights: ArrayLike | None = None,
+        params: OPWParameters | None = None,
+        method: str = "auto",
     ):
+        if method not in ("auto", KIND_OPW, KIND_NUMERIC):
+            raise ValueError(f"IK method: expected auto, opw or numeric, got {method!r}")
         self.robot = robot
-        self.params = params if params is not None else opw_parameters(robot)
+        self.not_opw: str | None = None
+        if params is None and method != KIND_NUMERIC:
+            try:
+                params = opw_parameters(robot)
+            except NotOPWError as e:
+                if method == KIND_OPW:
+                    raise
+                self.not_opw = e.message
+        elif method == KIND_NUMERIC:
+            params, self.not_opw = None, "the numeric IK was asked for"
+        self.params = params
+        self.kind = KIND_OPW if params is not None else KIND_NUMERIC
         if weights is None:
             v = robot.velocity_limits
             weights = np.where(np.isfinite(v), 1.0 / v, 1.0)
@@ -487,29 +702,82 @@ class IKSolver:
         self.weights = np.asarray(weights, dtype=np.float64)
         if self.weights.shape != (6,) or np.any(self.weights <= 0):
             raise ValueError(f"IK weights: expected 6 positive numbers, got {self.weights}")
-        self._kernel = (
-            self.params.as_array(),
-            np.array(self.params.signs),
-            np.array(self.params.offsets),
-            np.array(self.params.R_opw_flange),
-            np.linalg.inv(robot.T_world_base),
-            robot.lower,
-            robot.upper,
-            self.weights,
+        self.joint1_point, self.reach_bound_m = numeric.reach_bound(
+            robot.Ts_parent_joint, robot.axes, robot.joint_of_link
         )
+        self._kernel = self._kernel_args()
         self._info = np.zeros(3)
 
+    def _kernel_args(self) -> tuple:
+        r = self.robot
+        p = self.params
+        T_root_world = np.linalg.inv(r.T_world_base)
+        num = (
+            T_root_world,
+            (r.Ts_parent_joint, r.axes, r.joint_of_link),
+            numeric.seeds(r.lower, r.upper),
+            0.25 * self.reach_bound_m,
+            self.joint1_point,
+            self.reach_bound_m,
+        )
+        if p is None:
+            return (1, np.zeros(7), np.ones(6), np.zeros(6), np.eye(4), np.eye(4),
+                    r.lower, r.upper, self.weights, num)  # fmt: skip
+        return (
+            0,
+            p.as_array(),
+            np.array(p.signs),
+            np.array(p.offsets),
+            np.linalg.inv(np.array(p.T_opwflange_tip)),
+            np.linalg.inv(r.T_world_base @ np.array(p.T_root_opw)),
+            r.lower,
+            r.upper,
+            self.weights,
+            num,
+        )
+
     def kernel_args(self) -> tuple:
-        """The arm for the compiled IK (:func:`ik_all_nb`, :func:`ik_nearest_nb`):
-        ``(OPW parameters (7,), signs (6,), offsets (6,), R_opw_flange (3, 3),
-        T_base_world (4, 4), lower (6,), upper (6,), weights (6,))``."""
+        """The arm for the compiled IK (:func:`ik_nearest_nb`, :func:`ik_all_nb`):
+        ``(kind 0 OPW / 1 numeric, OPW parameters (7,), signs (6,), offsets (6,),
+        T_tip_opwflange (4, 4), T_opw_world (4, 4), lower (6,), upper (6,), weights (6,),
+        the numeric IK's (T_root_world (4, 4), chain, seeds (S, 6), rho, joint 1's point
+        (3,), reach bound))``."""
         return self._kernel
+
+    def describe(self) -> str:
+        """One line: which IK this arm gets and why."""
+        if self.params is None:
+            return f"numeric IK (Levenberg-Marquardt, warm-started): {self.not_opw}"
+        return "analytic OPW IK (closed form, up to 8 solutions)"
 
     def _check(self, T: ArrayLike) -> FloatArray:
         T = np.ascontiguousarray(T, dtype=np.float64)
         if T.shape != (4, 4):
             raise InvalidPoseError(f"flange pose: expected a (4, 4) matrix, got shape {T.shape}")
         return T
+
+    def _unreachable(self, T: FloatArray, info: FloatArray) -> UnreachableError:
+        d = float(info[0])
+        if self.params is not None:
+            T_opw = T @ np.linalg.inv(np.array(self.params.T_opwflange_tip))
+            wc = T_opw[:3, 3] - self.params.c4 * T_opw[:3, 2]
+            return UnreachableError(
+                f"out of reach by {d:.4f} m: wrist centre at {np.round(wc, 4).tolist()} m (world), "
+                f"the arm reaches {self.params.wrist_reach_m:.4f} m from its shoulder axis",
+                d,
+            )
+        if info[1] == numeric.NO_SOLUTION_FOUND:
+            return UnreachableError(
+                f"out of reach: no joint angles put the flange at {np.round(T[:3, 3], 4).tolist()} m "
+                f"(world) in this orientation (numeric IK; the nearest pose it found is "
+                f"{d:.4f} m off)",
+                d,
+            )
+        return UnreachableError(
+            f"out of reach by {d:.4f} m: flange at {np.round(T[:3, 3], 4).tolist()} m (world), "
+            f"the arm reaches at most {self.reach_bound_m:.4f} m from joint 1",
+            d,
+        )
 
     def error_for(self, status: int, T: FloatArray, info: FloatArray) -> IKError:
         """The exception that explains a kernel status code for flange pose ``T``."""
@@ -522,13 +790,7 @@ class IKSolver:
                 f"flange pose rotation is not orthonormal (max |R^T R - I| = {err:.3g}, det = {np.linalg.det(R):.6g})"
             )
         if status == IK_UNREACHABLE:
-            d = float(info[0])
-            wc = T[:3, 3] - self.params.c4 * T[:3, 2]
-            return UnreachableError(
-                f"out of reach by {d:.4f} m: wrist centre at {np.round(wc, 4).tolist()} m (world), "
-                f"the arm reaches {self.params.wrist_reach_m:.4f} m from its shoulder axis",
-                d,
-            )
+            return self._unreachable(T, info)
         if status == IK_JOINT_LIMIT:
             j = int(info[1])
             name = self.robot.joint_names[j]
@@ -551,13 +813,16 @@ class IKSolver:
     def solve_all(
         self, T_world_flange: ArrayLike, wrap_near: ArrayLike | None = None
     ) -> FloatArray:
-        """Every in-limit solution ``(k, 6)``, k <= 8 (duplicates removed).
+        """Every in-limit solution ``(k, 6)`` (duplicates removed): k <= 8 from the closed
+        form; from the numeric IK, those found from its seeds.
 
         Each joint's 2*pi wrap is chosen nearest to ``wrap_near`` (default: zeros).
         Raises :class:`IKError` subclasses when no solution is usable.
         """
         T = self._check(T_world_flange)
         near = np.zeros(6) if wrap_near is None else np.asarray(wrap_near, dtype=np.float64)
+        if self.params is None:
+            return self._numeric_all(T, near)
         sols = np.empty((8, 6))
         valid = np.empty(8, dtype=np.bool_)
         status = ik_all_nb(self._kernel, T, near, wrap_near is not None, sols, valid, self._info)
@@ -572,14 +837,30 @@ class IKSolver:
             out = out[keep]
         return out
 
+    def _numeric_all(self, T: FloatArray, near: FloatArray) -> FloatArray:
+        status = pose_status(T)
+        if status != IK_OK:
+            self._raise(status, T, self._info)
+        out = np.empty((2 * numeric.N_SEEDS, 6))
+        n = numeric.numeric_all_nb(
+            self._kernel[9], self.robot.lower, self.robot.upper, T, near, out
+        )
+        if n == 0:
+            q = np.empty(6)
+            status = ik_nearest_nb(self._kernel, T, near, False, q, self._info)
+            if status != IK_OK:
+                self._raise(status, T, self._info)
+            return q[None]
+        return out[:n].copy()
+
     def solve(self, T_world_flange: ArrayLike, q_prev: ArrayLike | None = None) -> FloatArray:
         """The in-limit solution nearest to ``q_prev`` (6,), rad.
 
         Raises:
             InvalidPoseError: NaN/inf or a non-orthonormal rotation.
-            UnreachableError: the wrist centre is outside the workspace (by ``distance_m``).
+            UnreachableError: the pose is outside the workspace (by ``distance_m``).
             JointLimitError: every solution breaks a limit (``joint`` names it).
-            SingularError: a singular pose and no ``q_prev`` to choose by.
+            SingularError: a singular pose and no ``q_prev`` to choose by (closed form).
         """
         T = self._check(T_world_flange)
         has_prev = q_prev is not None

@@ -24,13 +24,12 @@ import numpy as np
 
 from ff3d import transforms as tf
 from ff3d._step import OUTPUTS, dynamics_args, new_outputs, run_steps_nb
-from ff3d.data import robot_urdf
+from ff3d.arm import home_joints, setup_robot
 from ff3d.errors import IKError, PlanError, SceneError
 from ff3d.field import STREAM_LINK, force_magnitude, kernel_fields
 from ff3d.geometry import triangles_min_focal_sum
 from ff3d.ik import IK_OK, IKSolver
 from ff3d.path import build_path
-from ff3d.robot import load_robot
 from ff3d.scene import Scene, SceneGeometry
 from ff3d.stream import (
     repulsive_moment,
@@ -46,8 +45,8 @@ def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan
     """Load the robot, build the geometry and the path; clear errors for what cannot work."""
     if scene.path is None:
         raise PlanError(f"scene {scene.name!r} has no path")
-    robot = load_robot(robot_urdf(scene.robot.urdf), T_world_base=scene.robot.T_world_base)
-    ik = IKSolver(robot)
+    robot = setup_robot(scene.robot)  # the URDF (or a staged copy), its tip, its base
+    ik = IKSolver(robot)  # the closed form if the arm is OPW, else the numeric IK
     geometry = (
         geometry if geometry is not None and geometry.scene is scene else SceneGeometry(scene)
     )
@@ -58,6 +57,8 @@ def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan
             "planner.max_steps",
             f"the path needs {n} steps ({path.length_m:.3f} m at {scene.planner.speed_mps} m/s, dt {scene.planner.dt_s} s); the limit is {scene.planner.max_steps}",
         )
+    spot, R_start = path.sample(0.0)
+    robot = robot.with_home(home_joints(scene.robot, ik, spot, R_start, scene.stream.length_m))
     links = np.array(
         [STREAM_LINK if f.link == "stream" else robot.link_index(f.link) for f in scene.fields],
         dtype=np.int64,
@@ -110,7 +111,7 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
         T_nozzle_flange,
         np.ascontiguousarray(spots),
         np.ascontiguousarray(R_plan),
-        np.asarray(scene.robot.home, dtype=np.float64),
+        np.asarray(prep.robot.home, dtype=np.float64),  # robot.home or derived
         outputs,
     )
     out = dict(zip(OUTPUTS, outputs, strict=True))
@@ -175,7 +176,7 @@ def plan_reference(scene: Scene, *, max_steps: int | None = None) -> Trajectory:
     world_tris = [obs.world_triangles(i) for i in range(len(obs))]
     T_nozzle_flange = tf.invert(scene.robot.T_flange_nozzle)
     out = dict(zip(OUTPUTS, new_outputs(T, F), strict=True))
-    q = np.asarray(scene.robot.home, dtype=np.float64)
+    q = np.asarray(prep.robot.home, dtype=np.float64)
     R = R_plan[0]
     M = np.zeros(3)
     prev_p1 = np.zeros((F, 3))

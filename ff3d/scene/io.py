@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -21,9 +22,10 @@ import numpy as np
 import yaml
 
 from ff3d import transforms as tf
-from ff3d.data import resolve_inside, robot_urdf, scenes_dir
-from ff3d.errors import DataPathError, SceneError
-from ff3d.robot import load_robot
+from ff3d.arm import default_fields, mid_range, setup_robot
+from ff3d.data import STAGED, MeshSearch, list_robots, resolve_inside, robot_urdf, scenes_dir
+from ff3d.errors import DataPathError, RobotModelError, SceneError
+from ff3d.robot import stage_inline_robot, stage_urdf_file
 from ff3d.scene.model import (
     BOX_FACES,
     COVERAGE_PATTERNS,
@@ -34,6 +36,7 @@ from ff3d.scene.model import (
     MM,
     CoverageSpec,
     FieldConfig,
+    InlineRobot,
     ObstacleSpec,
     PathSpec,
     PlannerConfig,
@@ -42,7 +45,6 @@ from ff3d.scene.model import (
     SprayConfig,
     StreamConfig,
     Waypoint,
-    paper_fields,
 )
 from ff3d.scene.params import PARAMS, Param, group
 from ff3d.transforms import FloatArray
@@ -232,6 +234,124 @@ def _pose_doc(T: FloatArray) -> dict[str, list[float]]:
     }
 
 
+# ---------------------------------------------------------------------------------------
+# the robot section
+
+
+def _parse_robot(r: _Doc, base: Path) -> RobotSetup:
+    """``robot:``: a robot folder in ``robots/``, a ``.urdf`` file beside the scene (its
+    ``packages``), or an inline URDF (``urdf_text`` and its ``meshes``); the flange
+    (``tip``), base, tool and home. The arm is loaded here, so that every problem with
+    it (a bad URDF, a missing mesh, 5 joints) names this section's field."""
+    if r.has("urdf_text") or r.has("meshes") or r.has("urdf_path"):
+        if r.has("urdf"):
+            r.fail(
+                "urdf", "give either urdf (a robot or a .urdf file) or urdf_text (inline), not both"
+            )
+        where, kw = "urdf_text", _inline_robot(r)
+    else:
+        where, kw = "urdf", _robot_file(r, base)
+    tip = r.raw("tip", None)
+    if tip is not None and (not isinstance(tip, str) or not tip):
+        r.fail("tip", f"expected a link name, got {tip!r}")
+    setup = RobotSetup(
+        **kw, tip=tip, T_world_base=_pose(r, "base"), T_flange_nozzle=_pose(r, "tool")
+    )
+    try:
+        robot = setup_robot(setup)
+    except RobotModelError as e:
+        r.fail("tip" if tip is not None and f"no link {tip!r}" in e.message else where, e.message)
+    if r.has("home"):
+        setup = dataclasses.replace(setup, home=r.vector("home", 6))
+    else:
+        r.used.add("home")
+        setup = dataclasses.replace(setup, home=mid_range(robot), auto_home=True)
+    r.done()
+    return setup
+
+
+def _robot_file(r: _Doc, base: Path) -> dict[str, Any]:
+    urdf = r.string("urdf", RobotSetup().urdf)
+    raw = r.raw("packages", {}) or {}
+    if not isinstance(raw, Mapping) or not all(
+        isinstance(k, str) and isinstance(v, str) and k and v for k, v in raw.items()
+    ):
+        r.fail("packages", "expected a mapping of package names to folders")
+    if not urdf.lower().endswith(".urdf"):
+        if raw:
+            r.fail(
+                "packages", "only for a .urdf file named by its path (robots/ are found by name)"
+            )
+        if urdf.startswith(STAGED):
+            r.fail("urdf", f"{urdf!r} is not a robot name")
+        try:
+            robot_urdf(urdf)
+        except DataPathError as e:
+            r.fail("urdf", f"{e} (robots: {', '.join(list_robots())})")
+        return {"urdf": urdf}
+    try:
+        path = resolve_inside(base, urdf, "URDF")
+    except DataPathError as e:
+        r.fail("urdf", str(e))
+    folders = []
+    for name, folder in raw.items():
+        try:
+            folders.append((name, resolve_inside(base, folder, f"package {name!r}")))
+        except DataPathError as e:
+            r.fail(f"packages.{name}", str(e))
+    try:
+        ref = stage_urdf_file(path, MeshSearch(path.parent, base, tuple(folders)))
+    except RobotModelError as e:
+        r.fail("urdf", e.message)
+    return {"urdf": ref, "urdf_file": urdf, "packages": tuple(raw.items())}
+
+
+def _inline_robot(r: _Doc) -> dict[str, Any]:
+    text = r.raw("urdf_text")
+    if not isinstance(text, str) or not text.strip():
+        r.fail("urdf_text", "expected the URDF's text")
+    where = r.string("urdf_path", InlineRobot(urdf_text="").urdf_path)
+    raw = r.raw("meshes", {}) or {}
+    if not isinstance(raw, Mapping):
+        r.fail("meshes", "expected a mapping of file names to base64 data")
+    files = []
+    for name, data in raw.items():
+        if not isinstance(data, str):
+            r.fail(f"meshes.{name}", "expected base64 text")
+        try:
+            files.append((str(name), base64.b64decode(data, validate=True)))
+        except (binascii.Error, ValueError):
+            r.fail(f"meshes.{name}", "not valid base64")
+    inline = InlineRobot(urdf_text=text, urdf_path=where, files=tuple(sorted(files)))
+    try:
+        ref = stage_inline_robot(text, where, dict(inline.files), r.source or "request")
+    except RobotModelError as e:
+        r.fail("urdf_text", e.message)
+    return {"urdf": ref, "inline": inline}
+
+
+def robot_doc(setup: RobotSetup) -> dict[str, Any]:
+    """The robot section of a scene document, as :func:`_parse_robot` reads it back."""
+    doc: dict[str, Any] = {}
+    if setup.inline is not None:
+        doc["urdf_text"] = setup.inline.urdf_text
+        doc["urdf_path"] = setup.inline.urdf_path
+        doc["meshes"] = {n: base64.b64encode(b).decode() for n, b in setup.inline.files}
+    elif setup.urdf_file is not None:
+        doc["urdf"] = setup.urdf_file
+        if setup.packages:
+            doc["packages"] = dict(setup.packages)
+    else:
+        doc["urdf"] = setup.urdf
+    if setup.tip is not None:
+        doc["tip"] = setup.tip
+    doc["base"] = _pose_doc(setup.T_world_base)
+    doc["tool"] = _pose_doc(setup.T_flange_nozzle)
+    if not setup.auto_home:
+        doc["home"] = list(setup.home)
+    return doc
+
+
 def _parse_obstacle(d: _Doc, base_dir: Path | None, seen: set[str]) -> ObstacleSpec:
     name = d.string("name")
     if name in seen:
@@ -349,17 +469,7 @@ def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
     if not isinstance(description, str):
         d.fail("description", "expected text")
 
-    r = d.sub("robot")
-    urdf = r.string("urdf", "denso_vs6556")
-    try:
-        robot_urdf(urdf)
-    except DataPathError as e:
-        r.fail("urdf", str(e))
-    home = r.vector("home", 6, RobotSetup().home)
-    robot = RobotSetup(
-        urdf=urdf, T_world_base=_pose(r, "base"), T_flange_nozzle=_pose(r, "tool"), home=home
-    )
-    r.done()
+    robot = _parse_robot(d.sub("robot"), base)
 
     s = d.sub("stream")
     stream = StreamConfig(**s.params(group("stream")))
@@ -386,7 +496,7 @@ def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
         )
     else:
         d.used.add("fields")
-        fields = paper_fields()
+        fields = default_fields(robot)
 
     raw_obs = d.raw("obstacles", [])
     if not isinstance(raw_obs, list):
@@ -607,7 +717,7 @@ def _coverage_doc(coverage: CoverageSpec) -> dict[str, Any]:
 
 
 def _check_fields_against_robot(scene: Scene) -> None:
-    robot = load_robot(robot_urdf(scene.robot.urdf))
+    robot = setup_robot(scene.robot)
     for i, f in enumerate(scene.fields):
         if f.link != "stream" and f.link not in robot.link_names:
             raise SceneError(
@@ -674,12 +784,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         "format": FORMAT,
         "name": scene.name,
         "description": scene.description,
-        "robot": {
-            "urdf": scene.robot.urdf,
-            "base": _pose_doc(scene.robot.T_world_base),
-            "tool": _pose_doc(scene.robot.T_flange_nozzle),
-            "home": list(scene.robot.home),
-        },
+        "robot": robot_doc(scene.robot),
         "stream": {p.key: getattr(scene.stream, p.key) for p in group("stream")},
         "planner": {p.key: getattr(scene.planner, p.key) for p in group("planner")},
         "spray": {p.key: getattr(scene.spray, p.key) for p in group("spray")},

@@ -35,21 +35,63 @@ MESH_FORMATS = ("stl", "obj", "ply", "glb", "gltf", "off")
 
 
 @dataclass(frozen=True, kw_only=True)
+class InlineRobot:
+    """A robot sent as data (an upload, a REST request): its URDF and the files it names,
+    read nowhere else.
+
+    Attributes:
+        urdf_text: the URDF.
+        urdf_path: where the URDF sits among ``files``: relative mesh names resolve from
+            its folder, ``package://NAME/REST`` finds REST from there upwards.
+        files: ``(relative name, bytes)`` of its meshes.
+    """
+
+    urdf_text: str
+    urdf_path: str = "robot.urdf"
+    files: tuple[tuple[str, bytes], ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
 class RobotSetup:
     """The arm, where it stands and what it holds.
 
     Attributes:
-        urdf: a robot folder in ``robots/`` (default: the paper's Denso VS-6556).
+        urdf: the robot, as :func:`ff3d.data.robot_urdf` resolves it: a robot folder in
+            ``robots/`` (default: the paper's Denso VS-6556), or a staged copy
+            (``@<digest>``) of the URDF named by ``urdf_file`` or sent as ``inline``.
+        urdf_file: the ``.urdf`` file as the scene file names it (relative to it), or None.
+        packages: ``(NAME, FOLDER)``: where ``package://NAME/...`` points, FOLDER as the
+            scene file names it (relative to it).
+        inline: a robot sent as data, or None.
+        tip: the flange link (default: ``tool0`` where it exists, else the chain's end).
         T_world_base: the arm's base on the lift platform, (4, 4).
         T_flange_nozzle: the spray gun: nozzle pose on the flange; the stream leaves along
             the nozzle's +z. Identity folds the gun into the stream, as the paper does.
         home: joint angles (rad) the first IK solution is chosen nearest to.
+        auto_home: ``home`` was not given: the plan starts from the IK solution at the
+            path's first pose with the most margin to the joint limits (``home`` then
+            holds the joints' mid-range, a picture before the first plan).
     """
 
     urdf: str = "denso_vs6556"
+    urdf_file: str | None = None
+    packages: tuple[tuple[str, str], ...] = ()
+    inline: InlineRobot | None = None
+    tip: str | None = None
     T_world_base: FloatArray = field(default_factory=lambda: np.eye(4))
     T_flange_nozzle: FloatArray = field(default_factory=lambda: np.eye(4))
     home: tuple[float, ...] = (0.0, 0.0, 90 * DEG, 0.0, 0.0, 0.0)
+    auto_home: bool = False
+
+    @property
+    def label(self) -> str:
+        """What a user calls this robot: its folder in ``robots/``, its file, or the
+        inline URDF's name."""
+        if self.urdf_file is not None:
+            return self.urdf_file
+        if self.inline is not None:
+            return f"{self.inline.urdf_path} (sent inline)"
+        return self.urdf
 
 
 @dataclass(frozen=True, kw_only=True)

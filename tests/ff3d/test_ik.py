@@ -204,20 +204,28 @@ def _variant(tmp_path, old: str, new: str):
     return load_robot(f)
 
 
-def test_non_opw_arms_are_refused(tmp_path) -> None:
+def test_non_opw_arms_get_the_numeric_ik(tmp_path) -> None:
     # the wrist is not spherical: J6 sits 10 mm off J4's axis
     r = _variant(
         tmp_path,
         '<child link="link6"/>\n    <origin xyz="0 0 0.08"',
         '<child link="link6"/>\n    <origin xyz="0.01 0 0.08"',
     )
-    with pytest.raises(NotOPWError, match=r"spherical wrist|flange"):
-        IKSolver(r)
-    # J2 turns about x: not parallel to the OPW y axis
+    with pytest.raises(NotOPWError, match="joint 6's axis misses the wrist centre by 10.000 mm"):
+        opw_parameters(r)
+    with pytest.raises(NotOPWError, match="wrist centre"):
+        IKSolver(r, method="opw")
+    solver = IKSolver(r)
+    assert solver.kind == "numeric" and "misses the wrist centre" in solver.describe()
+    q = np.array([0.1, 0.2, 1.5, 0.3, 0.7, 1.0])
+    got = solver.solve(r.fk(q)[-1], q_prev=q + 0.03)
+    np.testing.assert_allclose(r.fk(got)[-1], r.fk(q)[-1], atol=1e-9)
+    # J2 turns about x: not parallel to J3
     r = _variant(
         tmp_path / "..",
         '<child link="link2"/>\n    <origin xyz="0.075 0 0.335" rpy="0 0 0"/>\n    <axis xyz="0 1 0"/>',
         '<child link="link2"/>\n    <origin xyz="0.075 0 0.335" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>',
     )
-    with pytest.raises(NotOPWError, match="joint 2's axis"):
-        IKSolver(r)
+    with pytest.raises(NotOPWError, match="joint 3's axis is not parallel to joint 2's"):
+        opw_parameters(r)
+    assert IKSolver(r).kind == "numeric"

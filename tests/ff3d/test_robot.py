@@ -125,10 +125,12 @@ def test_urdf_renders_in_viser_scene_graph(robot: Robot) -> None:
 def test_bad_urdfs_give_clear_errors(tmp_path) -> None:
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'/></robot>")
-    with pytest.raises(RobotModelError, match="no link 'tool0'"):
+    with pytest.raises(RobotModelError, match="link 'a' has no parent joint"):
         load_robot(bad)
+    with pytest.raises(RobotModelError, match="no link 'tool0'"):
+        load_robot(bad, tip_link="tool0")
     bad.write_text("this is not xml")
-    with pytest.raises(RobotModelError, match="cannot read URDF"):
+    with pytest.raises(RobotModelError, match="not valid XML"):
         load_robot(bad)
     with pytest.raises(KeyError, match="has no link 'nope'"):
         load_robot(robot_urdf("denso_vs6556")).link_index("nope")
