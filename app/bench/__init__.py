@@ -10,6 +10,8 @@ writes the numbers as JSON (as kept in ``benchmarks/results/``).
 - :mod:`.viewer`: the app (drag to plan drawn, bytes per tab, memory), run in a process
   of its own; :mod:`.driver` delivers its gizmo drags, :mod:`.chromium` opens its tabs;
 - :mod:`.rest`: the REST API over loopback HTTP;
+- :mod:`.sweep`: a sweep on a local Ray against the same plans one after another, Ray's
+  cost per task, and a projection to N machines;
 - :mod:`.table`: the printed table.
 
 The scripts in ``benchmarks/`` run one part each. The parts are imported by :func:`run`:
@@ -64,6 +66,13 @@ def run(quick: bool = False) -> dict[str, Any]:
     result["rest_plan_ms"] = plan_ms.get("summary", {}).get("median")
     result["rest_plan_full_ms"] = plan_ms.get("full", {}).get("median")
     result["rest_batch_speedup"] = rest.get("rest_batch_speedup")
+    print("bench: sweep on Ray ...", file=sys.stderr, flush=True)
+    from app.bench.sweep import measure_sweep
+
+    sweep = measure_sweep(quick=quick)
+    result["sweep"] = sweep
+    result["sweep_ray_speedup"] = sweep.get("sweep_ray_speedup")
+    result["ray_task_overhead_ms"] = sweep.get("ray_task_overhead_ms")
     return result
 
 
