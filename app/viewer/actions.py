@@ -16,10 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from app.viewer import editing
+from app.viewer import camera, editing
+from app.viewer.camera import Cameras
+from app.viewer.compare_view import first_collision
 from app.viewer.drawing import PlanDrawing
 from app.viewer.exports import export_file
 from app.viewer.playback import Playback
+from app.viewer.reach import ReachCheck
 from app.viewer.scene_view import SceneView
 from app.viewer.session import Session
 from app.viewer.wiring import Client, Wiring
@@ -41,6 +44,11 @@ def _n_waypoints(scene: Scene) -> int:
     return 0 if scene.path is None else len(scene.path.waypoints)
 
 
+def _mm(point: Any) -> str:
+    x, y, z = (1e3 * float(v) for v in np.asarray(point).reshape(3))
+    return f"({x:.0f}, {y:.0f}, {z:.0f}) mm"
+
+
 class Actions:
     """The user's actions on one app (every tab's widgets call the same one).
 
@@ -51,6 +59,10 @@ class Actions:
         wire: how the controls call these (and where messages go).
         redraw: draws the scene and syncs the widgets; called after a selection
             changes and after a refused edit (the widgets show the scene's values).
+        cameras: every tab's camera (framed views).
+        reach: the arm's reach of a waypoint.
+        on_layer: called ``(key, shown)`` after a kind is shown or hidden (the legend
+            and the fields-off folder follow it).
     """
 
     def __init__(
@@ -61,6 +73,10 @@ class Actions:
         playback: Playback,
         wire: Wiring,
         redraw: Callable[[], None],
+        *,
+        cameras: Cameras,
+        reach: ReachCheck,
+        on_layer: Callable[[str, bool], None] = lambda key, shown: None,
     ):
         self.session = session
         self.view = view
@@ -68,6 +84,11 @@ class Actions:
         self.playback = playback
         self.wire = wire
         self._redraw = redraw
+        self.cameras = cameras
+        self.reach = reach
+        self._on_layer = on_layer
+        #: frames of kinds drawn outside the plan drawing, by legend key
+        self.layers: dict[str, Any] = {"waypoint": view.waypoint_layer}
         self.geometry = editing.GeometryCache()
         self._lock = threading.Lock()
         self.selected_obstacle: str | None = None
@@ -97,13 +118,19 @@ class Actions:
             return self.selected_obstacle, self.selected_waypoint
 
     def select_waypoint(self, index: int | None) -> None:
+        """Select a waypoint (its gizmo shows; an obstacle's goes)."""
         with self._lock:
             self.selected_waypoint = index
+            if index is not None:
+                self.selected_obstacle = None
         self._redraw()
 
     def select_obstacle(self, name: str | None) -> None:
+        """Select an obstacle (its gizmo shows; a waypoint's goes)."""
         with self._lock:
             self.selected_obstacle = name
+            if name is not None:
+                self.selected_waypoint = None
         self._redraw()
 
     def _selected_waypoint(self) -> int:
@@ -146,8 +173,19 @@ class Actions:
 
     # -- the path ----------------------------------------------------------------------
     def add_waypoint(self, surface: str, point: Any) -> int:
-        """A waypoint on ``surface`` after the selected one (or at the end); selects it."""
+        """A waypoint on ``surface`` after the selected one (or at the end); selects it.
+        One the arm cannot reach is refused, saying why."""
+        scene = self.session.scene
+        probe = editing.add_waypoint(scene, surface, np.asarray(point))  # the path on it
+        why = self.reach.point(probe, self.geometry.get(scene), np.asarray(point))
+        if why is not None:
+            raise SceneError(
+                "path.waypoints",
+                f"the arm cannot reach {_mm(point)} with the stream along the surface "
+                f"normal ({why}); the shaded area is what it reaches",
+            )
         with self._lock:
+            self.selected_obstacle = None
             after = self.selected_waypoint
             n = _n_waypoints(self.session.scene)
             if after is not None and after >= n:
@@ -222,8 +260,12 @@ class Actions:
             self.move_obstacle(name, tf.make_pose(tf.matrix_from_quat(pose[0]), pose[1]), serial)
 
     def add_primitive(self, shape: str) -> int:
-        """A box, cylinder or sphere beside the path; selects it."""
-        gen = self.session.edit(lambda s: editing.add_primitive(s, shape), f"add {shape}")
+        """A box, cylinder or sphere in free space in front of the robot; selects it."""
+        joints = self.drawing.joints_shown()
+        gen = self.session.edit(
+            lambda s: editing.add_primitive(s, shape, keep_clear=camera.robot_points(s, joints)),
+            f"add {shape}",
+        )
         self.select_obstacle(self.session.scene.obstacles[-1].name)
         return gen
 
@@ -236,6 +278,31 @@ class Actions:
         self.select_obstacle(name)
         self.notify(f"Added mesh {name!r}: drag it into place with the gizmo.")
         return gen
+
+    def set_obstacle_pose(self, name: str, xyz_mm: Any = None, rpy_deg: Any = None) -> int:
+        """Obstacle ``name`` at a typed position (mm) or roll, pitch, yaw (deg), the
+        other kept as it is; a work surface carries its path along."""
+
+        def change(s: Scene) -> Scene:
+            T = np.array(editing.obstacle_spec(s, name).T_world_obstacle)
+            typed = editing.pose_from_display(
+                1e3 * T[:3, 3] if xyz_mm is None else xyz_mm,
+                np.zeros(3) if rpy_deg is None else rpy_deg,
+            )
+            if xyz_mm is not None:
+                T[:3, 3] = typed[:3, 3]
+            if rpy_deg is not None:
+                T[:3, :3] = typed[:3, :3]
+            return editing.move_obstacle(s, name, T)
+
+        return self._edit(change, f"move {name}")
+
+    def set_obstacle_size(self, name: str, values_mm: Any) -> int:
+        """Obstacle ``name`` resized: its sizes typed in mm (a mesh: its scale)."""
+        o = editing.obstacle_spec(self.session.scene, name)
+        v = np.asarray(values_mm, dtype=np.float64).reshape(-1)
+        size = v if o.shape == "mesh" else v * 1e-3
+        return self._edit(lambda s: editing.resize_obstacle(s, name, size), f"resize {name}")
 
     def delete_obstacle(self) -> int:
         with self._lock:
@@ -271,7 +338,8 @@ class Actions:
         self.playback.pause()
         self.playback.seek(0.0)
         gen = self.session.load(scene, f"open {scene.name}")
-        self.view.aim_camera(scene)
+        self.highlight(None, None)
+        self.cameras.show(lambda aspect: camera.frame(scene, aspect=aspect))
         self.notify(f"Opened {scene.name!r}.")
         return gen
 
@@ -308,13 +376,58 @@ class Actions:
             self.playback.play()
         return self.playback.playing
 
-    def jump_to(self, t: float) -> None:
-        """Pause and show time ``t`` (s)."""
-        self.playback.pause()
+    def seek(self, t: float) -> None:
+        """Show time ``t`` (s) (the time slider); a collision's highlight goes."""
+        self.highlight(None, None)
         self.playback.seek(t)
 
+    def jump_to(self, t: float, *, body: str | None = None, obstacle: str | None = None) -> None:
+        """Pause and show time ``t`` (s); paint ``body`` (a body of the exact check: a
+        link, ``tool`` or ``stream``) and ``obstacle`` as colliding there."""
+        self.playback.pause()
+        self.highlight(body, obstacle)
+        self.playback.seek(t)
+
+    def highlight(self, body: str | None, obstacle: str | None) -> None:
+        """Paint a colliding body and obstacle (None, None: none)."""
+        self.drawing.highlight(set() if body is None else {body})
+        self.view.highlight(self.session.scene, obstacle)
+
+    def jump_to_compare_collision(self) -> None:
+        """Show the fields-off robot at its first collision, the obstacle painted."""
+        latest = self.session.latest
+        first = first_collision(None if latest is None else latest.compare)
+        if first is None:
+            raise SceneError("", "the plan with the fields off does not collide")
+        self.show_layer("ghost", True)
+        self.playback.pause()
+        self.drawing.highlight(set())
+        self.view.highlight(self.session.scene, str(first["obstacle"]))
+        self.playback.seek(float(first["first_time_s"]))
+
+    def show_layer(self, key: str, shown: bool) -> None:
+        """Show or hide one kind of thing drawn (a legend key)."""
+        if key in self.layers:
+            self.layers[key].visible = shown
+        else:
+            self.drawing.set_layer_visible(key, shown)
+        self._on_layer(key, shown)
+
     def show_compare(self, show: bool) -> None:
-        self.drawing.set_show_compare(show)
+        self.show_layer("ghost", show)
+
+    def set_field_opacity(self, opacity: float) -> None:
+        self.drawing.set_field_opacity(opacity)
+
+    def frame(self, which: str, client: Client = None) -> None:
+        """Frame ``which`` (:data:`app.viewer.camera.VIEWS`) in ``client``'s tab."""
+        scene = self.session.scene
+        robot = None
+        latest = self.session.latest
+        if latest is not None and latest.prepared is not None and latest.scene is scene:
+            robot = latest.prepared.robot
+        joints = self.drawing.joints_shown()
+        self.cameras.show(lambda aspect: camera.frame(scene, which, joints, robot, aspect), client)
 
     def show_robot(self, show: bool) -> None:
         self.drawing.set_robot_visible(show)

@@ -9,9 +9,15 @@ memory, and viser's server-scoped nodes and widgets keep every tab in step by th
 Edits from several tabs at once are serialised by the session lock (the last one wins,
 each is one undo step).
 
+**What a newcomer sees first**: the work line and bar on top of the panel (compiling,
+planning, checking exactly, ready or failed and why: :mod:`app.viewer.progress`), the
+robot and its path framed from a three-quarter view (:mod:`app.viewer.camera`), and the
+legend of what is drawn (:mod:`app.viewer.legend`).
+
 Threads: viser runs sync callbacks on its pool; they only edit the session (short, under
 its lock) and update handles. Planning runs on the session's worker threads; playback
-on its own clock thread. Nothing blocks viser's event loop.
+on its own clock thread; the reach shading on its own worker. Nothing blocks viser's
+event loop.
 """
 
 from __future__ import annotations
@@ -22,18 +28,28 @@ from dataclasses import dataclass
 
 import viser
 
-from app.viewer import plots, status
+from app.viewer import camera, plots, status
 from app.viewer.actions import Actions
-from app.viewer.controls import export, obstacles, parameters, path, playback, robot
+from app.viewer.controls import compare, export, obstacles, parameters, path, playback, robot
 from app.viewer.controls import scene as scene_controls
+from app.viewer.controls import view as view_controls
 from app.viewer.drawing import PlanDrawing, step_at
 from app.viewer.playback import Playback
+from app.viewer.progress import DIM_AFTER_S, Work, WorkStatus, work_state
+from app.viewer.reach import ReachCheck, ReachView
 from app.viewer.scene_view import SceneView
 from app.viewer.session import PlanResult, Session
+from app.viewer.warmup import Warmup, watch_compiles
 from app.viewer.wiring import Messages, Wiring
 from ff3d.scene import Scene
 
-WELCOME = "Click the ceiling (a work surface) to add waypoints; select an obstacle to drag it."
+WELCOME = (
+    "Click the work surface to add waypoints (the blue dots are what the arm reaches); "
+    "select an obstacle to move it. The legend under View says what each colour is."
+)
+#: How often the time field and the charts' cursor follow the playback (Hz); the 3D
+#: view follows every frame.
+DISPLAY_HZ = 5.0
 
 
 @dataclass
@@ -43,6 +59,8 @@ class Controls:
     wire: Wiring
     playback: playback.PlaybackControls
     status: status.StatusControls
+    view: view_controls.ViewControls
+    compare: compare.CompareControls
     scene: scene_controls.SceneControls
     path: path.PathControls
     obstacles: obstacles.ObstacleControls
@@ -58,11 +76,13 @@ class Controls:
 
 
 def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) -> Controls:
-    """The panel's layout: playback and status on top, then tabs for editing, the
-    parameters and the exports."""
+    """The panel's layout: playback, status, view and legend and the fields-off plan on
+    top, then tabs for editing, the parameters and the exports."""
     gui = server.gui
     playback_c = playback.build(gui, actions)
     status_c = status.build(gui, actions)
+    compare_c = compare.build(gui, actions)
+    view_c = view_controls.build(gui, actions)
     tabs = gui.add_tab_group()
     with tabs.add_tab("Edit", viser.Icon.PENCIL):
         scene_c = scene_controls.build(gui, actions, scene)
@@ -74,62 +94,136 @@ def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) ->
     with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
         export_c = export.build(gui, actions)
     return Controls(
-        actions.wire, playback_c, status_c, scene_c, path_c, obstacles_c, robot_c,
-        parameters_c, export_c,
+        actions.wire, playback_c, status_c, view_c, compare_c, scene_c, path_c, obstacles_c,
+        robot_c, parameters_c, export_c,
     )  # fmt: skip
 
 
 class ViewerApp:
     """The app on one viser server; every tab shares ``session``.
 
-    Parts: the scene being edited in the 3D view (:attr:`view`), the plan in it
-    (:attr:`drawing`), the charts, the playback clock, the user's actions, the controls.
-    It follows the session: an edit redraws the scene and syncs the controls; a plan,
-    its comparison and its check are drawn as they come (never an older one over a
-    newer one); a playback frame shows one instant.
+    Parts: the work line (:attr:`work`), the scene being edited in the 3D view
+    (:attr:`view`), the plan in it (:attr:`drawing`), the reach shading, the cameras, the
+    charts, the playback clock, the user's actions, the controls. It follows the
+    session: an edit redraws the scene and syncs the controls; a plan, its comparison
+    and their checks are drawn as they come (never an older one over a newer one); a
+    playback frame shows one instant.
+
+    Args:
+        server, session: the viser server and the shared session.
+        warmup: the compile-ahead (:mod:`app.viewer.warmup`) the session's planner waits
+            for, shown while it runs.
+        start: start the session's planners now (tests may start them later).
     """
 
-    def __init__(self, server: viser.ViserServer, session: Session):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        session: Session,
+        warmup: Warmup | None = None,
+        *,
+        start: bool = True,
+    ):
         self.server, self.session = server, session
+        self.warmup = warmup or Warmup()
         self._lock = threading.RLock()  # what is drawn
         self._drawn_cond = threading.Condition(self._lock)
         self.result: PlanResult | None = None
         self.drawn_generation = 0
         self.drawn_at: dict[int, float] = {}  # generation -> perf_counter() when drawn
+        self.unreachable: dict[int, str] = {}
+        self._shown_at = 0.0
         self._closed = False
         scene = session.scene
-        server.gui.configure_theme(show_share_button=False, control_width="medium")
-        server.gui.set_panel_label("ff3d · 3D-F² spray planner")
-        server.scene.set_up_direction("+z")
-        server.scene.add_grid("/grid", width=6.0, height=6.0, cell_size=0.25)
+        self._configure(server)
+        self.compiles = watch_compiles()
+        self.work = WorkStatus(server.gui, self._work)  # first: seen from the first frame
+        self.messages = Messages(server.gui)
         self.view = SceneView(server)
         self.drawing = PlanDrawing(server)
         self.drawing.ensure_robot(scene)
-        self.messages = Messages(server.gui)
+        self.reach_view = ReachView(server, ReachCheck())
+        self.cameras = camera.Cameras(server)
         self.wire = Wiring(self.messages, self.redraw)
         self.playback = Playback(self._on_frame)
         self.actions = Actions(
-            session, self.view, self.drawing, self.playback, self.wire, self.redraw
-        )
+            session, self.view, self.drawing, self.playback, self.wire, self.redraw,
+            cameras=self.cameras, reach=self.reach_view.check, on_layer=self._on_layer,
+        )  # fmt: skip
+        self.actions.layers["reach"] = self.reach_view.layer
         self.controls = build_controls(server, self.actions, scene)
         self.charts = plots.build(server)
-        self.view.aim_camera(scene)
-        session.on_scene_change(lambda _scene, _gen: self.redraw())
-        session.subscribe(self._on_result)
+        self.cameras.show(lambda aspect: camera.frame(scene, aspect=aspect))
+        self._listen()
         self.redraw()
         if (latest := session.latest) is not None:  # a plan that finished before we listened
-            for what in ("plan", "compare", "verify"):
+            for what in ("plan", "compare", "verify", "compare_verify"):
                 self._on_result(latest, what)
-        session.start()
+        if start:
+            session.start()
+        self.work.refresh()
         self.messages.notify(WELCOME)
+
+    @staticmethod
+    def _configure(server: viser.ViserServer) -> None:
+        server.gui.configure_theme(show_share_button=False, control_width="medium")
+        server.gui.set_panel_label("ff3d · 3D-F² spray planner")
+        server.gui.main_panel.dock_right()
+        server.scene.set_up_direction("+z")
+        server.scene.add_grid("/grid", width=6.0, height=6.0, cell_size=0.25)
+
+    def _listen(self) -> None:
+        self.session.on_scene_change(lambda _scene, gen: self._edited(gen))
+        self.session.subscribe(self._on_result)
+        self.session.on_stage(self.work.update)
+        self.warmup.listeners.append(self.work.update)
+        self.compiles.listeners.append(self.work.update)
+
+    def _work(self) -> Work:
+        """What the work line shows now."""
+        now = time.monotonic()
+        compiling = None
+        if self.warmup.state == "compiling" and self.warmup.compile_started_at is not None:
+            compiling = now - self.warmup.compile_started_at
+        elif self.compiles.running and self.compiles.since is not None:
+            compiling = now - self.compiles.since
+        with self._lock:
+            result, unreachable = self.result, dict(self.unreachable)
+        n = 0 if result is None else len(status.plan_warnings(result, unreachable))
+        return work_state(self.warmup.state, compiling, self.session.generation, result, n)
+
+    def _edited(self, generation: int) -> None:
+        """An edit: draw the scene, say "planning", and dim the plan drawn if the new one
+        takes longer than :data:`~app.viewer.progress.DIM_AFTER_S`."""
+        self.redraw()
+        self.work.refresh()
+        timer = threading.Timer(DIM_AFTER_S, self._dim_if_still, args=(generation,))
+        timer.daemon = True
+        timer.start()
+
+    def _dim_if_still(self, generation: int) -> None:
+        with self._lock:
+            if not self._closed and self.drawn_generation < generation and self.result is not None:
+                self.drawing.set_dimmed(True)
 
     def redraw(self) -> None:
         """Draw the session's newest scene and show it in the controls."""
         with self._lock:
             scene = self.session.scene  # the newest, whichever edit called
             obstacle, waypoint = self.actions.selection(scene)
-            self.view.update(scene, obstacle, waypoint, self.wire.dragging)
+            geometry = self.actions.geometry.get(scene)
+            self.unreachable = self.actions.reach.unreachable(scene, geometry)
+            self.view.update(scene, obstacle, waypoint, self.wire.dragging, self.unreachable)
+            self.reach_view.update(scene)
             self.controls.sync(scene)
+            if self.result is not None:
+                planning = self.result.generation < self.session.generation
+                self.controls.status.show(self.result, planning, self.unreachable)
+
+    def _on_layer(self, key: str, shown: bool) -> None:
+        self.controls.view.show_kind(key, shown)
+        if key == "ghost":
+            self.controls.compare.sync_shown(shown)
 
     def _on_result(self, result: PlanResult, what: str) -> None:
         with self._lock:
@@ -139,38 +233,49 @@ class ViewerApp:
             self.result = result
             if what == "plan":
                 self._draw_plan(result)
-            elif what == "compare":
+            elif what in ("compare", "compare_verify"):
                 self.drawing.set_compare(result.compare)
             elif what == "verify" and result.traj is not None:
                 self.charts.set_verification(
                     result.traj, result.verify_state, result.verify_message
                 )
             planning = result.generation < self.session.generation
-            self.controls.status.show(result, planning)
+            self.controls.status.show(result, planning, self.unreachable)
+            self.controls.compare.show_result(result)
             if what == "plan":
                 self.drawn_generation = result.generation
                 self.drawn_at[result.generation] = time.perf_counter()
                 self._drawn_cond.notify_all()
+        self.work.refresh()
 
     def _draw_plan(self, result: PlanResult) -> None:
         traj = result.traj
         self.drawing.set_plan(traj)
         self.drawing.set_compare(None)
+        self.actions.highlight(None, None)
         if traj is not None and traj.n_steps:
             self.playback.set_duration(float(traj.time[-1]))
             self.controls.playback.set_duration(float(traj.time[-1]), traj.scene.planner.dt_s)
             self.drawing.show_step(step_at(self.playback.time, traj))
         self.charts.set_plan(traj)
-        self.charts.set_cursor(self.playback.time, now=True)
+        self.show_time(self.playback.time)
 
     def _on_frame(self, t: float, playing: bool) -> None:
         with self._lock:
             traj = self.drawing.traj
-            if traj is None or traj.n_steps == 0:
-                return
-            self.drawing.show_step(step_at(t, traj))
-        self.charts.set_cursor(t, now=not playing)
-        self.controls.playback.show_frame(t, playing)
+            if traj is not None and traj.n_steps:
+                self.drawing.show_step(step_at(t, traj))
+        now = time.monotonic()
+        if not playing or now - self._shown_at >= 1.0 / DISPLAY_HZ:
+            self._shown_at = now
+            self.show_time(t)
+        self.controls.playback.show_playing(playing)
+
+    def show_time(self, t: float) -> None:
+        """The time field and the charts' cursor at ``t`` (s), together: one source."""
+        with self.server.atomic():
+            self.controls.playback.show_time(t)
+            self.charts.set_cursor(t)
 
     # -- tests and measurements ----------------------------------------------------------
     def select_obstacle(self, name: str | None) -> None:
@@ -197,7 +302,10 @@ class ViewerApp:
     def close(self) -> None:
         with self._lock:
             self._closed = True
+        self.work.close()
         self.playback.close()
         self.wire.close()
         self.session.close()
         self.charts.close()
+        self.reach_view.close()
+        self.warmup.close()

@@ -2,10 +2,15 @@
 
 :class:`PlanDrawing` owns the scene nodes that move with playback: the robot (its URDF),
 the spray gun and the stream, the D_min and D_max ellipsoids of every protected link
-(translucent, coloured by that link's force), the smallest-Cx obstacle points, the force
-arrows and the nozzle's trail; and the ones that change only with a new plan: the
-planned path, the planned stream direction at each waypoint, and the fields-off plan
-(a ghost robot and its nozzle path) for comparison.
+(translucent shells coloured by that link's force), the smallest-Cx obstacle points, the
+force arrows and the nozzle's trail; the ones that change only with a new plan: the
+planned path and the planned stream direction at each waypoint; and the fields-off plan
+(:class:`~app.viewer.compare_view.GhostDrawing`) beside them.
+
+Each kind of thing drawn hangs from a frame of its own (:data:`LAYER_NODES`), so the
+legend shows or hides a kind by one visibility flag. While a new plan is computed the
+drawn one is dimmed (:meth:`PlanDrawing.set_dimmed`); a collision warning jumped to
+paints the colliding link red (:meth:`PlanDrawing.highlight`).
 
 Bandwidth is kept low on purpose: a frame sends only poses and small arrays (viser
 drops unchanged values), the trail is sent in chunks once (only the chunk being drawn
@@ -20,9 +25,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 import viser
-from viser.extras import ViserUrdf
 
 from app.viewer import palette
+from app.viewer.compare_view import GhostDrawing
+from app.viewer.robot_view import RobotView
 from ff3d import transforms as tf
 from ff3d.data import robot_urdf
 from ff3d.field import ellipsoid
@@ -36,8 +42,24 @@ TRAIL_CHUNK = 20
 ARROW_AT_KF_M = 0.25
 #: Radius of the min-Cx point markers (m).
 POINT_RADIUS_M = 0.012
-DMIN_OPACITY = 0.30
-DMAX_OPACITY = 0.12
+#: The D_min shell's opacity (the legend's slider changes it); D_max is drawn at
+#: :data:`DMAX_SHARE` of it, so the inner shell reads as the stronger one.
+DMIN_OPACITY = 0.4
+DMAX_SHARE = 0.45
+#: How much a dimmed line is washed out towards :data:`palette.DIM_TO`.
+DIM_AMOUNT = 0.7
+
+#: The frame each drawn kind hangs from (the legend's keys).
+LAYER_NODES = {
+    "stream": "/plan/stream",
+    "path": "/path/planned",
+    "directions": "/path/directions",
+    "trail": "/plan/trail",
+    "dmin": "/plan/dmin",
+    "dmax": "/plan/dmax",
+    "force": "/plan/forces",
+    "mincx": "/plan/mincx",
+}
 
 
 def field_rgb(i: int) -> palette.RGB:
@@ -76,28 +98,37 @@ def segments(points: FloatArray) -> FloatArray:
     return np.stack([p[:-1], p[1:]], axis=1)
 
 
+def _rgb(rgb: palette.RGB, dimmed: bool) -> np.ndarray:
+    return np.array(palette.mix(rgb, palette.DIM_TO, DIM_AMOUNT) if dimmed else rgb, np.uint8)
+
+
 class PlanDrawing:
     """The plan in the 3D view. Thread-safe: a new plan and playback frames may come
     from different threads.
 
     Attributes (live viser handles, read by the tests): ``dmin``, ``dmax`` (batched
     ellipsoids, one instance per protected link), ``points`` (min-Cx markers),
-    ``arrows`` (one per link), ``stream``, ``trail_chunks``/``trail_head``.
+    ``arrows`` (one per link), ``stream``, ``trail_chunks``/``trail_head``, ``robot``
+    (:class:`~app.viewer.robot_view.RobotView`), ``ghost`` (the fields-off plan),
+    ``layers`` (the frame of each kind, :data:`LAYER_NODES`).
     """
 
     def __init__(self, server: viser.ViserServer):
         self.server = server
         self._lock = threading.RLock()
         self.traj: Trajectory | None = None
-        self.compare: Trajectory | None = None
         self.step = -1
         self._robot_key: tuple[str, bytes] | None = None
-        self.robot: ViserUrdf | None = None
-        self.ghost: ViserUrdf | None = None
-        self.show_compare = False
+        self.robot: RobotView | None = None
         self.show_robot = True
+        self.dimmed = False
+        self.highlighted: frozenset[str] = frozenset()
+        self.field_opacity = DMIN_OPACITY
         self.root = server.scene.add_frame("/plan", show_axes=False)
-        self.ghost_root = server.scene.add_frame("/ghost", show_axes=False, visible=False)
+        self.layers = {
+            k: server.scene.add_frame(n, show_axes=False) for k, n in LAYER_NODES.items()
+        }
+        self.ghost = GhostDrawing(server)
         sphere = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
         self._sphere = (sphere.vertices.astype(np.float32), sphere.faces.astype(np.uint32))
         small = trimesh.creation.icosphere(subdivisions=2, radius=POINT_RADIUS_M)
@@ -110,21 +141,17 @@ class PlanDrawing:
         self.links: viser.LineSegmentsHandle | None = None
         z = np.zeros((1, 2, 3))
         self.stream = server.scene.add_line_segments(
-            "/plan/stream", z, palette.STREAM, thickness=0.006
+            "/plan/stream/line", z, palette.STREAM, thickness=0.006
         )
         self.gun = server.scene.add_line_segments("/plan/gun", z, palette.GUN, thickness=0.02)
         self.spot = server.scene.add_icosphere(
-            "/plan/spot", radius=0.01, color=palette.STREAM, subdivisions=2
+            "/plan/stream/spot", radius=0.01, color=palette.STREAM, subdivisions=2
         )
         self.path_line: viser.LineSegmentsHandle | None = None
         self.directions: viser.ArrowsHandle | None = None
         self.trail_chunks: list[viser.LineSegmentsHandle] = []
         self.trail_head = server.scene.add_line_segments(
             "/plan/trail/head", z, palette.TRAIL, thickness=0.005, visible=False
-        )
-        self.ghost_path: viser.LineSegmentsHandle | None = None
-        self.ghost_stream = server.scene.add_line_segments(
-            "/ghost/stream", z, palette.GHOST, thickness=0.005
         )
 
     # -- the robot -----------------------------------------------------------------------
@@ -137,20 +164,13 @@ class PlanDrawing:
                 self._robot_key = key
                 return
             urdf = Path(robot_urdf(scene.robot.urdf))
-            for old in (self.robot, self.ghost):
-                if old is not None:
-                    old.remove()
+            if self.robot is not None:
+                self.robot.remove()
             self.robot_base = self.server.scene.add_frame(
                 "/robot", show_axes=False, visible=self.show_robot
             )
-            self.robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
-            self.ghost_base = self.server.scene.add_frame("/ghost/robot", show_axes=False)
-            self.ghost = ViserUrdf(
-                self.server,
-                urdf,
-                root_node_name="/ghost/robot",
-                mesh_color_override=palette.GHOST_ROBOT_RGBA,
-            )
+            self.robot = RobotView(self.server, urdf, "/robot")
+            self.ghost.load_robot(urdf)
             self._robot_key = key
             self._set_base(scene)
             self.robot.update_cfg(np.asarray(scene.robot.home, dtype=np.float64))
@@ -163,9 +183,73 @@ class PlanDrawing:
 
     def _set_base(self, scene: Scene) -> None:
         T = np.asarray(scene.robot.T_world_base)
-        for frame in (self.robot_base, self.ghost_base):
-            frame.position = T[:3, 3]
-            frame.wxyz = tf.quat_from_matrix(T[:3, :3])
+        self.robot_base.position = T[:3, 3]
+        self.robot_base.wxyz = tf.quat_from_matrix(T[:3, :3])
+        self.ghost.set_base(T)
+
+    # -- what is shown -------------------------------------------------------------------
+    def set_layer_visible(self, key: str, show: bool) -> None:
+        """Show or hide one kind (a key of :data:`LAYER_NODES`, or ``ghost``)."""
+        with self._lock:
+            if key == "ghost":
+                self.ghost.set_shown(show)
+                if show and self.step >= 0:
+                    self.ghost.show(self.step)
+            else:
+                self.layers[key].visible = show
+
+    def layer_visible(self, key: str) -> bool:
+        with self._lock:
+            return self.ghost.shown if key == "ghost" else bool(self.layers[key].visible)
+
+    def set_field_opacity(self, opacity: float) -> None:
+        """The D_min shells' opacity in (0, 1] (D_max: :data:`DMAX_SHARE` of it)."""
+        with self._lock:
+            self.field_opacity = float(np.clip(opacity, 0.02, 1.0))
+            self._apply_field_opacity()
+
+    def _apply_field_opacity(self) -> None:
+        if self.dmin is None or self.dmax is None:
+            return
+        share = 0.4 if self.dimmed else 1.0
+        self.dmin.opacity = self.field_opacity * share
+        self.dmax.opacity = self.field_opacity * DMAX_SHARE * share
+
+    def set_dimmed(self, dimmed: bool) -> None:
+        """Wash out the plan drawn (a newer one is being computed) or bring it back."""
+        with self._lock:
+            if dimmed == self.dimmed:
+                return
+            self.dimmed = dimmed
+            with self.server.atomic():
+                if self.robot is not None:
+                    self.robot.set_dimmed(dimmed)
+                self.stream.colors = _rgb(palette.STREAM, dimmed)
+                r, g, b = (int(c) for c in _rgb(palette.STREAM, dimmed))
+                self.spot.color = (r, g, b)
+                for h in (*self.trail_chunks, self.trail_head):
+                    h.colors = _rgb(palette.TRAIL, dimmed)
+                if self.path_line is not None:
+                    self.path_line.colors = _rgb(palette.PATH, dimmed)
+                self._apply_field_opacity()
+
+    def highlight(self, bodies: frozenset[str] | set[str]) -> None:
+        """Paint ``bodies`` (the exact check's: links, ``tool``, ``stream``) in the
+        collision colour (empty: none)."""
+        with self._lock:
+            self.highlighted = frozenset(bodies)
+            if self.robot is not None:
+                self.robot.paint(self.highlighted & self.robot.links, palette.COLLIDING)
+            red = np.array(palette.COLLIDING, np.uint8)
+            self.stream.colors = red if "stream" in bodies else _rgb(palette.STREAM, self.dimmed)
+            self.gun.colors = red if "tool" in bodies else np.array(palette.GUN, np.uint8)
+
+    def joints_shown(self) -> FloatArray | None:
+        """The robot's joints at the step drawn (None before a plan is drawn)."""
+        with self._lock:
+            if self.traj is None or not 0 <= self.step < self.traj.n_steps:
+                return None
+            return np.array(self.traj.joints[self.step])
 
     # -- a new plan ----------------------------------------------------------------------
     def set_plan(self, traj: Trajectory | None) -> None:
@@ -174,6 +258,7 @@ class PlanDrawing:
             self.traj = traj
             self.step = -1
             self._clear_trail()
+            self.set_dimmed(False)
             if traj is None or traj.n_steps == 0:
                 self.root.visible = False
                 if traj is not None:
@@ -186,29 +271,9 @@ class PlanDrawing:
 
     def set_compare(self, compare: Trajectory | None) -> None:
         with self._lock:
-            self.compare = compare
-            if self.ghost_path is not None:
-                self.ghost_path.remove()
-                self.ghost_path = None
-            if compare is not None and compare.n_steps >= 2:
-                self.ghost_path = self.server.scene.add_line_segments(
-                    "/ghost/path", segments(compare.nozzle), palette.GHOST, thickness=0.004
-                )
-            self._update_ghost_visibility()
+            self.ghost.set_compare(compare)
             if self.step >= 0:
-                self._draw_ghost(self.step)
-
-    def set_show_compare(self, show: bool) -> None:
-        with self._lock:
-            self.show_compare = show
-            self._update_ghost_visibility()
-            if show and self.step >= 0:
-                self._draw_ghost(self.step)
-
-    def _update_ghost_visibility(self) -> None:
-        self.ghost_root.visible = bool(
-            self.show_compare and self.compare is not None and self.compare.n_steps > 0
-        )
+                self.ghost.show(self.step)
 
     def _ensure_field_nodes(self, traj: Trajectory) -> None:
         F = len(traj.field_names)
@@ -222,28 +287,27 @@ class PlanDrawing:
         zeros = np.zeros((F, 3))
         ones = np.ones((F, 3))
         v, f = self._sphere
-        self.dmin = self.server.scene.add_batched_meshes_simple(
-            "/plan/fields/dmin", v, f, ident, zeros, batched_scales=ones * 1e-3,
-            batched_colors=np.tile(palette.FORCE_NONE, (F, 1)), opacity=DMIN_OPACITY,
-            cast_shadow=False, receive_shadow=False, lod="off",
-        )  # fmt: skip
-        self.dmax = self.server.scene.add_batched_meshes_simple(
-            "/plan/fields/dmax", v, f, ident, zeros, batched_scales=ones * 1e-3,
-            batched_colors=np.tile(palette.FORCE_NONE, (F, 1)), opacity=DMAX_OPACITY,
-            cast_shadow=False, receive_shadow=False, lod="off",
-        )  # fmt: skip
+        shells = {}
+        for name in ("dmin", "dmax"):
+            shells[name] = self.server.scene.add_batched_meshes_simple(
+                f"/plan/{name}/shells", v, f, ident, zeros, batched_scales=ones * 1e-3,
+                batched_colors=np.tile(palette.FORCE_NONE, (F, 1)), opacity=self.field_opacity,
+                cast_shadow=False, receive_shadow=False, lod="off",
+            )  # fmt: skip
+        self.dmin, self.dmax = shells["dmin"], shells["dmax"]
+        self._apply_field_opacity()
         sv, sf = self._small
         rgb = np.array([field_rgb(i) for i in range(F)], dtype=np.uint8)
         self.points = self.server.scene.add_batched_meshes_simple(
-            "/plan/fields/points", sv, sf, ident, zeros, batched_colors=rgb,
+            "/plan/mincx/points", sv, sf, ident, zeros, batched_colors=rgb,
             batched_opacities=np.ones(F), cast_shadow=False, lod="off",
         )  # fmt: skip
         self.links = self.server.scene.add_line_segments(
-            "/plan/fields/links", np.zeros((F, 2, 3)), palette.FIELD_LINK, thickness=0.002
+            "/plan/mincx/links", np.zeros((F, 2, 3)), palette.FIELD_LINK, thickness=0.002
         )
         self.arrows = [
             self.server.scene.add_arrows(
-                f"/plan/fields/force_{i}",
+                f"/plan/forces/force_{i}",
                 np.zeros((1, 2, 3)),
                 field_rgb(i),
                 shaft_radius=0.006,
@@ -265,10 +329,10 @@ class PlanDrawing:
         path = traj.path
         if len(path.points) >= 2:
             self.path_line = self.server.scene.add_line_segments(
-                "/path/planned", segments(path.points), palette.PATH, thickness=0.004
+                "/path/planned/line", segments(path.points), palette.PATH, thickness=0.004
             )
         self.directions = self.server.scene.add_arrows(
-            "/path/directions", planned_directions(traj), palette.DIRECTION,
+            "/path/directions/arrows", planned_directions(traj), palette.DIRECTION,
             shaft_radius=0.004, head_radius=0.012, head_length=0.03,
         )  # fmt: skip
 
@@ -285,7 +349,7 @@ class PlanDrawing:
             with self.server.atomic():
                 self._draw_frame(traj, k)
                 self._draw_trail(traj, k)
-                self._draw_ghost(k)
+                self.ghost.show(k)
             self.step = k
 
     def _draw_frame(self, traj: Trajectory, k: int) -> None:
@@ -338,7 +402,10 @@ class PlanDrawing:
             pts = traj.nozzle[i * TRAIL_CHUNK : (i + 1) * TRAIL_CHUNK + 1]
             self.trail_chunks.append(
                 self.server.scene.add_line_segments(
-                    f"/plan/trail/c{i}", segments(pts), palette.TRAIL, thickness=0.005
+                    f"/plan/trail/c{i}",
+                    segments(pts),
+                    _rgb(palette.TRAIL, self.dimmed),
+                    thickness=0.005,
                 )
             )
         head = traj.nozzle[full * TRAIL_CHUNK : k + 1]
@@ -347,14 +414,6 @@ class PlanDrawing:
             self.trail_head.visible = True
         else:
             self.trail_head.visible = False
-
-    def _draw_ghost(self, k: int) -> None:
-        cmp = self.compare
-        if not self.show_compare or cmp is None or cmp.n_steps == 0 or self.ghost is None:
-            return
-        j = int(np.clip(k, 0, cmp.n_steps - 1))
-        self.ghost.update_cfg(cmp.joints[j])
-        self.ghost_stream.points = np.array([[cmp.nozzle[j], cmp.spot[j]]])
 
     # -- reading back (tests) --------------------------------------------------------------
     def trail_points(self) -> FloatArray:

@@ -282,30 +282,157 @@ def unique_name(scene: Scene, base: str) -> str:
     return f"{base}{i}"
 
 
-def default_drop_pose(scene: Scene) -> FloatArray:
-    """Where a new obstacle appears: beside the path, between the robot and the surface
-    (or in front of the robot without a path)."""
-    base = scene.robot.T_world_base[:3, 3]
-    if scene.path is None or not scene.path.waypoints:
-        return tf.make_pose(np.eye(3), base + np.array([0.6, 0.0, 0.6]))
-    c = np.mean([w.point for w in scene.path.waypoints], axis=0)
-    v = c - base
-    v = v / (np.linalg.norm(v) or 1.0)
-    h = np.array([v[0], v[1], 0.0])
-    h = h / np.linalg.norm(h) if np.linalg.norm(h) > 1e-6 else np.array([1.0, 0.0, 0.0])
-    return tf.make_pose(np.eye(3), c - 0.25 * v + 0.6 * h)
+#: A new obstacle keeps this much free space (m) to every obstacle and to the robot.
+DROP_CLEARANCE_M = 0.08
 
 
-def add_primitive(scene: Scene, shape: str, T_world_obstacle: FloatArray | None = None) -> Scene:
-    """A new box, cylinder or sphere with a default size (m)."""
+def _bounding_radius(shape: str, size: tuple[float, ...]) -> float:
+    if shape == "box":
+        return 0.5 * float(np.linalg.norm(size))
+    if shape == "cylinder":
+        return float(math.hypot(size[0], 0.5 * size[1]))
+    return float(size[0]) if size else 0.3
+
+
+def _in_front(scene: Scene) -> tuple[FloatArray, FloatArray]:
+    """The robot's base position and a horizontal unit direction "in front" of it:
+    towards the path's centre (or the base's x axis without a path)."""
+    T = np.asarray(scene.robot.T_world_base)
+    base = T[:3, 3]
+    h = T[:3, 0].copy()
+    if scene.path is not None and scene.path.waypoints:
+        c = np.mean([w.point for w in scene.path.waypoints], axis=0) - base
+        if math.hypot(c[0], c[1]) > 0.1:
+            h = c
+    h[2] = 0.0
+    n = float(np.linalg.norm(h))
+    return base, (h / n if n > 1e-9 else np.array([1.0, 0.0, 0.0]))
+
+
+def free_drop_pose(
+    scene: Scene,
+    geometry: SceneGeometry,
+    shape: str,
+    size: tuple[float, ...],
+    keep_clear: FloatArray | None = None,
+) -> FloatArray:
+    """Where a new obstacle appears: in front of the robot (towards its path, at about
+    the arm's reach), in free space: its bounding sphere at least
+    :data:`DROP_CLEARANCE_M` from every obstacle's surface and from the points of
+    ``keep_clear`` (n, 3) (the robot's links and nozzle). The first free place of a few
+    around that spot; that spot itself if none is free."""
+    base, h = _in_front(scene)
+    side = np.array([-h[1], h[0], 0.0])
+    r = _bounding_radius(shape, size)
+    pts = np.zeros((0, 3)) if keep_clear is None else np.asarray(keep_clear).reshape(-1, 3)
+    spots = [
+        base + a * h + b * side + np.array([0.0, 0.0, z])
+        for a in (0.7, 0.9, 0.5, 1.1)
+        for b in (0.0, 0.35, -0.35, 0.7, -0.7)
+        for z in (0.1, -0.2, 0.4, -0.5)
+    ]
+    obstacles = geometry.obstacles
+    for p in spots:
+        if len(pts) and np.linalg.norm(pts - p, axis=1).min() < r + DROP_CLEARANCE_M:
+            continue
+        if len(obstacles):
+            d, _, _ = obstacles.min_focal_sum(p, p)  # 2 x the distance to the nearest surface
+            if 0.5 * d < r + DROP_CLEARANCE_M or _inside_any(geometry, p):
+                continue
+        return tf.make_pose(np.eye(3), p)
+    return tf.make_pose(np.eye(3), spots[0])
+
+
+def _inside_any(geometry: SceneGeometry, p: FloatArray) -> bool:
+    """``p`` is inside one of the obstacles (their meshes are closed)."""
+    for i, spec in enumerate(geometry.scene.obstacles):
+        local = tf.transform_points(tf.invert(spec.T_world_obstacle), p[None])
+        mesh = geometry.meshes[i]
+        if mesh.is_watertight and bool(mesh.contains(local)[0]):
+            return True
+    return False
+
+
+def pose_from_display(xyz_mm: FloatArray, rpy_deg: FloatArray) -> FloatArray:
+    """A pose from a position in mm and roll, pitch, yaw in degrees (as typed)."""
+    xyz = np.asarray(xyz_mm, dtype=np.float64) * 1e-3
+    rpy = np.radians(np.asarray(rpy_deg, dtype=np.float64))
+    if (
+        xyz.shape != (3,)
+        or rpy.shape != (3,)
+        or not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(rpy)))
+    ):
+        raise SceneError(
+            "pose",
+            f"a position and an orientation of 3 finite numbers each, got {xyz_mm}, {rpy_deg}",
+        )
+    return tf.make_pose(tf.matrix_from_rpy(rpy), xyz)
+
+
+#: What each primitive's size numbers are (their order in ``ObstacleSpec.size``).
+SIZE_NAMES = {"box": ("x", "y", "z"), "cylinder": ("radius", "length"), "sphere": ("radius",)}
+#: The largest size typed in (m): a work cell, not a city.
+MAX_SIZE_M = 50.0
+
+
+def resize_obstacle(scene: Scene, name: str, size: tuple[float, ...] | FloatArray) -> Scene:
+    """A primitive obstacle with new dimensions (m); a mesh with a new ``mesh_scale``
+    (one number). A value that is not a positive size names its field
+    (``obstacles[2].box.size[1]: must be > 0 mm, got -5 mm``)."""
+    i = [o.name for o in scene.obstacles].index(obstacle_spec(scene, name).name)
+    o = scene.obstacles[i]
+    values = tuple(float(v) for v in np.asarray(size, dtype=np.float64).reshape(-1))
+    if o.shape == "mesh":
+        if len(values) != 1 or not (math.isfinite(values[0]) and 0 < values[0] <= 1e3):
+            raise SceneError(
+                f"obstacles[{i}].mesh.scale", f"must be a number in (0, 1000], got {values}"
+            )
+        new = dataclasses.replace(o, mesh_scale=values[0])
+    else:
+        names = SIZE_NAMES[o.shape]
+        if len(values) != len(names):
+            raise SceneError(
+                f"obstacles[{i}].{o.shape}",
+                f"needs {len(names)} sizes ({', '.join(names)}), got {len(values)}",
+            )
+        for j, v in enumerate(values):
+            where = (
+                f"obstacles[{i}].{o.shape}.size[{j}]"
+                if o.shape == "box"
+                else f"obstacles[{i}].{o.shape}.{names[j]}"
+            )
+            if not (math.isfinite(v) and 0 < v <= MAX_SIZE_M):
+                raise SceneError(
+                    where,
+                    f"must be > 0 mm and at most {MAX_SIZE_M * 1e3:.0f} mm, got {v * 1e3:g} mm",
+                )
+        if tuple(o.size) == values:
+            return scene
+        new = dataclasses.replace(o, size=values)
+    return scene.replace(
+        obstacles=tuple(new if k == i else x for k, x in enumerate(scene.obstacles))
+    )
+
+
+def add_primitive(
+    scene: Scene,
+    shape: str,
+    T_world_obstacle: FloatArray | None = None,
+    keep_clear: FloatArray | None = None,
+) -> Scene:
+    """A new box, cylinder or sphere with a default size (m), at ``T_world_obstacle`` or
+    in free space in front of the robot (:func:`free_drop_pose`)."""
     sizes = {"box": DEFAULT_BOX_M, "cylinder": DEFAULT_CYLINDER_M, "sphere": DEFAULT_SPHERE_M}
     if shape not in sizes:
         raise SceneError("obstacles", f"unknown shape {shape!r}; use box, cylinder or sphere")
+    size = tuple(sizes[shape])
+    if T_world_obstacle is None:
+        T_world_obstacle = free_drop_pose(scene, SceneGeometry(scene), shape, size, keep_clear)
     spec = ObstacleSpec(
         name=unique_name(scene, shape),
         shape=shape,
-        size=tuple(sizes[shape]),
-        T_world_obstacle=default_drop_pose(scene) if T_world_obstacle is None else T_world_obstacle,
+        size=size,
+        T_world_obstacle=T_world_obstacle,
         color=palette.NEW_OBSTACLE,
         sections=48,
     )
@@ -347,12 +474,17 @@ def add_mesh(
         mesh_data=bytes(data),
         mesh_format=ext,
         mesh_scale=float(scale),
-        T_world_obstacle=default_drop_pose(scene) if T_world_obstacle is None else T_world_obstacle,
+        T_world_obstacle=np.eye(4) if T_world_obstacle is None else T_world_obstacle,
         color=palette.NEW_OBSTACLE,
     )
     mesh, _ = obstacle_mesh(spec, None, f"{filename!r}")  # reads it now: errors here
     if not np.all(np.isfinite(mesh.vertices)):
         raise SceneError("mesh", f"{filename!r} has non-finite vertex coordinates")
+    if T_world_obstacle is None:  # in free space in front of the robot, by its extent
+        r = 0.5 * float(np.linalg.norm(mesh.extents))
+        T = free_drop_pose(scene, SceneGeometry(scene), "sphere", (r,))
+        T[:3, 3] -= mesh.bounds.mean(axis=0)  # its box's centre there
+        spec = dataclasses.replace(spec, T_world_obstacle=T)
     return scene.replace(obstacles=(*scene.obstacles, spec))
 
 

@@ -16,16 +16,32 @@ def hex_rgb(rgb: RGB) -> str:
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
+def mix(a: RGB, b: RGB, amount: float) -> RGB:
+    """``a`` moved ``amount`` (0-1) of the way to ``b``."""
+    r, g, bl = (round((1 - amount) * x + amount * y) for x, y in zip(a, b))
+    return (r, g, bl)
+
+
 # -- the plan -----------------------------------------------------------------------------
 STREAM: RGB = (40, 120, 255)
 GUN: RGB = (70, 70, 80)
 TRAIL: RGB = (230, 60, 140)  # the nozzle's trail, and its speed chart
 PATH: RGB = (30, 170, 90)  # the planned path, and the waypoint markers on it
 DIRECTION: RGB = (120, 60, 200)  # the planned stream direction at each waypoint
-GHOST: RGB = (150, 150, 160)  # the plan with the fields off
-#: The robot of the fields-off plan: the ghost colour, translucent (RGBA in 0-1).
-GHOST_ROBOT_RGBA = (GHOST[0] / 255, GHOST[1] / 255, GHOST[2] / 255, 0.35)
+#: The plan with the fields off: its robot (translucent), nozzle path and stream. A hue
+#: nothing else in the view has, so it never reads as the plan itself.
+GHOST: RGB = (0, 175, 190)
+GHOST_OPACITY = 0.45
+#: A body that collides (the fields-off robot's links at their collision times, the
+#: body a collision warning jumps to) and the obstacle it hits.
+COLLIDING: RGB = (230, 30, 30)
+COLLIDING_OBSTACLE_TINT = (1.0, 0.35, 0.3)
 FIELD_LINK: RGB = (90, 90, 90)  # a link's P1 to its min-Cx point
+#: What a dimmed line (the previous plan while a new one is computed) is mixed towards.
+DIM_TO: RGB = (200, 200, 205)
+#: The reachable part of a work surface (a cheap IK sample), and its unreachable part.
+REACH_OK: RGB = (150, 200, 255)
+REACH_NO: RGB = (170, 170, 175)
 #: A colour per protected link (cycled): its min-Cx point, its arrow, its force curve.
 FIELDS: tuple[RGB, ...] = (
     (40, 120, 255),
@@ -61,5 +77,6 @@ JOINTS: tuple[RGB, ...] = (
     (140, 86, 75),
 )
 CLEARANCE: RGB = (44, 160, 44)
-CURSOR: RGB = (232, 89, 12)  # the playback time on the charts
+#: The playback time on the charts: near-black, which no series uses.
+CURSOR: RGB = (33, 37, 41)
 ERROR: RGB = (201, 42, 42)  # an error message in the panel

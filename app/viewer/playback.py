@@ -3,6 +3,11 @@
 The clock runs in simulated seconds (the plan's time axis). A frame callback gets the
 time at most :data:`FPS` times a second while playing, and once after every seek, so the
 drawing code never runs faster than the browser can use.
+
+One source of truth: the clock's time. Frames are numbered when their time is read and
+delivered in that order only (a frame the clock thread read before a pause but
+delivered after it is dropped), so whatever shows the time (the time field, the charts'
+cursor) ends on the same, newest instant.
 """
 
 from __future__ import annotations
@@ -37,6 +42,9 @@ class Playback:
         self._speed = 5.0
         self.loop = True
         self._closed = False
+        self._seq = 0  # frames numbered as their time is read (under _cond)
+        self._delivered = -1
+        self._emit_lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name="ff3d-playback", daemon=True)
         if start:
             self._thread.start()
@@ -87,14 +95,28 @@ class Playback:
     def pause(self) -> None:
         with self._cond:
             self._playing = False
-        self._on_frame(self.time, False)
+            frame = self._frame()
+        self._emit(*frame)
 
     def seek(self, t: float) -> None:
         """Jump to ``t`` (s, clamped) and draw it now."""
         with self._cond:
             self._t = min(max(0.0, float(t)), self._duration)
-            t, playing = self._t, self._playing
-        self._on_frame(t, playing)
+            frame = self._frame()
+        self._emit(*frame)
+
+    def _frame(self) -> tuple[int, float, bool]:
+        """The next frame's number, time and playing flag (called under ``_cond``)."""
+        self._seq += 1
+        return self._seq, self._t, self._playing
+
+    def _emit(self, seq: int, t: float, playing: bool) -> None:
+        """Deliver a frame unless a newer one was delivered already."""
+        with self._emit_lock:
+            if seq <= self._delivered:
+                return
+            self._delivered = seq
+            self._on_frame(t, playing)
 
     def close(self) -> None:
         with self._cond:
@@ -125,8 +147,8 @@ class Playback:
                     else:
                         self._t = self._duration
                         self._playing = False
-                t, playing = self._t, self._playing
+                frame = self._frame()
             try:
-                self._on_frame(t, playing)
+                self._emit(*frame)
             except Exception as e:  # drawing must not kill the clock
                 report(e, log)

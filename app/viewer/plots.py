@@ -1,9 +1,16 @@
 """The plan's time series as uPlot charts in the side panel, with a playback cursor.
 
-Four charts: joint angles (deg), end-effector (nozzle) speed (mm/s), force per protected
-link (the Kf scale, 0 to Kf), and the exact clearance of robot and stream to the scene
-(mm, from the verification). Units are in SI in the code; the charts show deg, mm and
-mm/s because those are the numbers an engineer reads.
+Four charts: joint angles (deg), nozzle (end-effector) speed (mm/s), the force on each
+protected link as a fraction of its Kf (the force law's own scale, eq. 7: 1 at D_min, 0
+at D_max, so links with different Kf compare), and the exact clearance of robot and
+stream to the scene (mm, from the verification). Units are SI in the code; the charts
+show the app's display units (deg, mm, mm/s), one per quantity, as the parameter inputs
+do.
+
+Readable without hovering: every axis has its unit and ticks chosen here (a handful,
+with 0 whenever it is in range; the time axis starts at 0), and each series' legend
+entry carries its value at the playback time ("J2 41.3°"), drawn under a near-black
+cursor line that no series' colour resembles.
 
 Light on the wire: a chart's data is sent once per plan (at most :data:`MAX_POINTS`
 samples, and at most a few times a second while a drag re-plans continuously); the
@@ -16,6 +23,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,15 +37,15 @@ from ff3d.transforms import FloatArray
 
 #: Samples per chart at most (a plan's steps are bucketed down to this).
 MAX_POINTS = 300
-#: Seconds between data updates while plans keep coming (a drag), and between cursor
-#: moves during playback.
+#: Seconds between data updates while plans keep coming (a drag).
 DATA_INTERVAL_S = 0.25
-CURSOR_INTERVAL_S = 0.2
 CURSOR_STROKE = hex_rgb(palette.CURSOR)
-#: Seconds of simulated time, not calendar time (uPlot's default x scale).
-X_SCALE = {"x": up.Scale(time=False)}
 JOINT_COLORS = tuple(hex_rgb(c) for c in palette.JOINTS)
 FIELD_COLORS = tuple(hex_rgb(c) for c in palette.FIELDS)
+#: The plots panel's width (px); the user can drag its edge wider or minimise it.
+PANEL_WIDTH_PX = 470
+#: Ticks per axis aimed at.
+TICKS = 6
 
 
 def bucket(x: FloatArray, n: int = MAX_POINTS, how: str = "mean") -> FloatArray:
@@ -58,6 +66,33 @@ def bucket(x: FloatArray, n: int = MAX_POINTS, how: str = "mean") -> FloatArray:
     return np.asarray(sums / counts)
 
 
+def nice_ticks(lo: float, hi: float, n: int = TICKS) -> tuple[float, float, list[float]]:
+    """A range that holds ``[lo, hi]`` and about ``n`` round ticks over it (steps of 1,
+    2, 2.5 or 5 times a power of ten): ``(start, end, ticks)``; 0 is a tick whenever the
+    range holds it."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        lo, hi = 0.0, 1.0
+    if hi - lo < 1e-9:
+        pad = max(abs(lo) * 0.1, 1.0)
+        lo, hi = lo - pad, hi + pad
+    raw = (hi - lo) / max(n - 1, 1)
+    mag = 10 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw)
+    start = round(math.floor(lo / step + 1e-9) * step, 10)
+    end = round(math.ceil(hi / step - 1e-9) * step, 10)
+    ticks = [round(start + i * step, 10) for i in range(round((end - start) / step) + 1)]
+    return start, end, [0.0 if abs(t) < step * 1e-6 else t for t in ticks]
+
+
+def tick_label(v: float, ticks: list[float]) -> str:
+    """A tick's text with as many decimals as its neighbours need."""
+    step = abs(ticks[1] - ticks[0]) if len(ticks) > 1 else 1.0
+    decimals = max(0, -math.floor(math.log10(step) + 1e-9)) if step < 1 else 0
+    if step * 10**decimals % 1 > 1e-6:
+        decimals += 1
+    return f"{v:.{decimals}f}"
+
+
 @dataclass(frozen=True)
 class ChartData:
     """What one chart shows: x (s) and the series, already in display units."""
@@ -76,22 +111,49 @@ def speed_data(traj: Trajectory) -> ChartData:
     return ChartData(bucket(traj.time), (bucket(traj.nozzle_speed() * 1e3, how="max"),))
 
 
+def force_ratio(traj: Trajectory) -> FloatArray:
+    """``(T, F)`` each protected link's |F| as a fraction of its Kf (0 to 1)."""
+    kf = np.array([f.kf for f in traj.scene.fields], dtype=np.float64)
+    return np.asarray(traj.force_magnitude / np.where(kf > 0, kf, 1.0))
+
+
 def force_data(traj: Trajectory) -> ChartData:
-    f = bucket(traj.force_magnitude, how="max")
+    f = bucket(force_ratio(traj), how="max")
     return ChartData(bucket(traj.time), tuple(f[:, i] for i in range(f.shape[1])))
 
 
-def clearance_data(traj: Trajectory) -> ChartData | None:
-    """Clearance in mm per step, or None before the verification has run."""
-    v = traj.verification
-    c = getattr(v, "clearance", None)  # ff3d.trajectory.Verification.clearance, (T,) m
+def clearance_mm(traj: Trajectory) -> FloatArray | None:
+    """Clearance in mm per step (NaN where nothing was measured), or None before the
+    verification has run."""
+    c = getattr(traj.verification, "clearance", None)  # Verification.clearance, (T,) m
     if c is None:
         return None
     c = np.asarray(c, dtype=np.float64).reshape(-1)
-    c = np.where(np.isfinite(c), c, np.nan)  # inf: nothing to measure
     if len(c) != traj.n_steps:
         return None
-    return ChartData(bucket(traj.time), (bucket(c * 1e3, how="min"),))
+    return np.where(np.isfinite(c), c * 1e3, np.nan)
+
+
+def clearance_data(traj: Trajectory) -> ChartData | None:
+    c = clearance_mm(traj)
+    if c is None:
+        return None
+    return ChartData(bucket(traj.time), (bucket(c, how="min"),))
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One chart: its title, the y axis' label, the series' names and value format, and
+    whether its y range starts at 0."""
+
+    title: str
+    y_label: str
+    names: tuple[str, ...]
+    colors: tuple[str, ...]
+    unit: str
+    fmt: str = "{:.1f}"
+    from_zero: bool = False
+    fixed: tuple[float, float] | None = None
 
 
 def _cursor_axis(t: float | None) -> up.Axis:
@@ -102,85 +164,159 @@ def _cursor_axis(t: float | None) -> up.Axis:
         splits=[] if t is None else [float(t)],  # type: ignore[typeddict-item]
         values=["▼"] if t is not None else [],  # type: ignore[typeddict-item]
         stroke=CURSOR_STROKE,
-        grid=up.Axis_Grid(show=True, stroke=CURSOR_STROKE, width=2),
+        grid=up.Axis_Grid(show=True, stroke=CURSOR_STROKE, width=1.5, dash=(6.0, 3.0)),
         ticks=up.Axis_Ticks(show=False),
     )
 
 
-def _axes(y_label: str, t: float | None) -> tuple[up.Axis, ...]:
-    return (
-        up.Axis(label="time (s)"),
-        up.Axis(label=y_label, size=56),
-        _cursor_axis(t),
-    )
+def _axis(label: str, lo: float, hi: float, side: int, scale: str, size: float) -> up.Axis:
+    _, _, ticks = nice_ticks(lo, hi)
+    ticks = [t for t in ticks if lo - 1e-9 <= t <= hi + 1e-9]
+    return up.Axis(
+        scale=scale, side=side, label=label, size=size,  # type: ignore[typeddict-item]
+        splits=ticks, values=[tick_label(t, ticks) for t in ticks],  # type: ignore[typeddict-item]
+        grid=up.Axis_Grid(show=True), ticks=up.Axis_Ticks(show=True, size=4),
+    )  # fmt: skip
+
+
+class Chart:
+    """One uPlot chart: data, ranges and ticks, legend values at the cursor."""
+
+    def __init__(self, gui: viser.GuiApi, spec: Spec, aspect: float):
+        self.spec = spec
+        self.x_range = (0.0, 1.0)
+        self.y_range = spec.fixed or (0.0, 1.0)
+        self.names = spec.names
+        self.colors = spec.colors
+        self.values: tuple[float, ...] = ()
+        self.cursor: float | None = None
+        n = len(spec.names)
+        self.handle = gui.add_uplot(
+            (np.zeros(2), *[np.full(2, np.nan)] * n),
+            self._series(None),
+            title=spec.title,
+            scales=self._scales(),
+            axes=self._axes(),
+            legend=up.Legend(show=True, live=False),
+            aspect=aspect,
+        )
+
+    def _series(self, values: tuple[float, ...] | None) -> tuple[up.Series, ...]:
+        out = [up.Series(label="time (s)")]
+        for i, (name, color) in enumerate(zip(self.names, self.colors)):
+            v = None if values is None or i >= len(values) else values[i]
+            shown = "–" if v is None or not math.isfinite(v) else self.spec.fmt.format(v)
+            out.append(up.Series(label=f"{name} {shown}{self.spec.unit}", stroke=color, width=1.5))
+        return tuple(out)
+
+    def _scales(self) -> dict[str, up.Scale]:
+        return {
+            "x": up.Scale(time=False, range=self.x_range),  # type: ignore[typeddict-item]
+            "y": up.Scale(range=self.y_range),  # type: ignore[typeddict-item]
+        }
+
+    def _axes(self) -> tuple[up.Axis, ...]:
+        x = _axis("time (s)", *self.x_range, side=2, scale="x", size=34)
+        y = _axis(self.spec.y_label, *self.y_range, side=3, scale="y", size=50)
+        return (x, y, _cursor_axis(self.cursor))
+
+    def set_data(self, data: ChartData, names: tuple[str, ...] | None = None) -> None:
+        """New data (and series names): the ranges and ticks follow it."""
+        if names is not None and names != self.names:
+            self.names = names
+            self.colors = tuple(FIELD_COLORS[i % len(FIELD_COLORS)] for i in range(len(names)))
+        t_end = float(data.time[-1]) if len(data.time) else 1.0
+        self.x_range = (0.0, nice_ticks(0.0, max(t_end, 1e-3))[1])
+        if self.spec.fixed is None:
+            ys = np.concatenate([np.asarray(s, dtype=np.float64) for s in data.series])
+            ys = ys[np.isfinite(ys)]
+            lo, hi = (float(ys.min()), float(ys.max())) if len(ys) else (0.0, 1.0)
+            lo = min(lo, 0.0) if self.spec.from_zero else lo
+            start, end, _ = nice_ticks(lo, hi)
+            self.y_range = (start, end)
+        self.handle.data = (data.time, *data.series)
+        self.handle.series = self._series(self.values)
+        self.handle.scales = self._scales()
+        self.handle.axes = self._axes()
+
+    def show_at(self, t: float | None, values: tuple[float, ...]) -> None:
+        """The cursor at ``t`` (s) and the legend's values there."""
+        self.cursor = t
+        if values != self.values:
+            self.values = values
+            self.handle.series = self._series(values)
+        self.handle.axes = self._axes()
+
+    def clear(self) -> None:
+        n = len(self.names)
+        self.values = ()
+        self.handle.data = (np.zeros(2), *[np.full(2, np.nan)] * n)
+        self.handle.series = self._series(None)
+
+
+SPECS = {
+    "joints": Spec(
+        "Joint angles (deg)", "angle (deg)", tuple(f"J{j + 1}" for j in range(6)),
+        JOINT_COLORS, "°",
+    ),
+    "speed": Spec(
+        "Nozzle speed (mm/s)", "speed (mm/s)", ("nozzle",), (hex_rgb(palette.TRAIL),),
+        " mm/s", "{:.0f}", from_zero=True,
+    ),
+    "force": Spec(
+        "Force on each protected link (|F| / Kf)", "|F| / Kf", ("force",), FIELD_COLORS[:1],
+        "", "{:.2f}", fixed=(0.0, 1.0),
+    ),
+    "clearance": Spec(
+        "Exact clearance (mm)", "clearance (mm)", ("robot and stream",),
+        (hex_rgb(palette.CLEARANCE),), " mm", from_zero=True,
+    ),
+}  # fmt: skip
 
 
 def build(server: viser.ViserServer) -> Charts:
     """The charts, in a "Plots" panel docked on the left of the view."""
     panel = server.gui.add_panel()
     with panel.add_tab("Plots", viser.Icon.CHART_LINE):
-        charts = Charts(server.gui)
+        server.gui.add_markdown(
+            "Values at the playback time (the dashed line). Drag this panel's edge to "
+            "widen it; drag in a chart to zoom, double-click to reset."
+        )
+        charts = Charts(server, server.gui)
     panel.dock_left()
-    panel.set_width(380)
+    panel.set_width(PANEL_WIDTH_PX)
     return charts
 
 
 class Charts:
     """The four charts and the playback cursor on them (thread-safe)."""
 
-    def __init__(self, gui: viser.GuiApi):
+    def __init__(self, server: viser.ViserServer, gui: viser.GuiApi):
+        self.server = server
         self._lock = threading.RLock()
         self._cursor_t: float | None = None
-        self._cursor_sent_at = 0.0
         self._data_sent_at = 0.0
         self._pending: Trajectory | None = None
         self._timer: threading.Timer | None = None
         self._closed = False
         self.traj: Trajectory | None = None
         self.field_names: tuple[str, ...] = ()
-        empty = (np.zeros(2), np.full(2, np.nan))
-        self.joints = gui.add_uplot(
-            (np.zeros(2), *[np.full(2, np.nan)] * 6),
-            (up.Series(label="time (s)"),)
-            + tuple(
-                up.Series(label=f"J{j + 1} (deg)", stroke=JOINT_COLORS[j], width=1.5)
-                for j in range(6)
-            ),
-            title="Joint angles",
-            scales=X_SCALE,
-            axes=_axes("deg", None),
-            aspect=1.6,
-        )
-        self.speed = gui.add_uplot(
-            empty,
-            (
-                up.Series(label="time (s)"),
-                up.Series(label="nozzle (mm/s)", stroke=hex_rgb(palette.TRAIL)),
-            ),
-            title="End-effector speed",
-            scales=X_SCALE,
-            axes=_axes("mm/s", None),
-            aspect=2.2,
-        )
-        self.force = gui.add_uplot(
-            empty,
-            (up.Series(label="time (s)"), up.Series(label="force", stroke=FIELD_COLORS[0])),
-            title="Force per protected link (|F|, 0 to Kf)",
-            scales=X_SCALE,
-            axes=_axes("|F|", None),
-            aspect=2.2,
-        )
-        self.clearance = gui.add_uplot(
-            empty,
-            (
-                up.Series(label="time (s)"),
-                up.Series(label="clearance (mm)", stroke=hex_rgb(palette.CLEARANCE)),
-            ),
-            title="Exact clearance (verification pending)",
-            scales=X_SCALE,
-            axes=_axes("mm", None),
-            aspect=2.2,
-        )
+        self.charts = {k: Chart(gui, s, 1.7 if k == "joints" else 2.3) for k, s in SPECS.items()}
+        self.joints = self.charts["joints"].handle
+        self.speed = self.charts["speed"].handle
+        self.force = self.charts["force"].handle
+        self.clearance = self.charts["clearance"].handle
+        self._values: dict[str, Callable[[Trajectory, int], tuple[float, ...]]] = {
+            "joints": lambda tr, k: tuple(float(v) for v in np.degrees(tr.joints[k])),
+            "speed": lambda tr, k: (float(1e3 * tr.nozzle_speed()[k]),),
+            "force": lambda tr, k: tuple(float(v) for v in force_ratio(tr)[k]),
+            "clearance": self._clearance_at,
+        }
+
+    @staticmethod
+    def _clearance_at(traj: Trajectory, k: int) -> tuple[float, ...]:
+        c = clearance_mm(traj)
+        return () if c is None else (float(c[k]),)
 
     # -- data ---------------------------------------------------------------------------
     def set_plan(self, traj: Trajectory | None, *, now: bool = False) -> None:
@@ -220,21 +356,16 @@ class Charts:
             self._data_sent_at = time.monotonic()
             self.traj = traj
             if traj is None or traj.n_steps == 0:
+                for c in self.charts.values():
+                    c.clear()
                 return
-            j = joint_data(traj)
-            self.joints.data = (j.time, *j.series)
-            s = speed_data(traj)
-            self.speed.data = (s.time, *s.series)
-            f = force_data(traj)
-            names = traj.field_names
-            if names != self.field_names:
-                self.force.series = (up.Series(label="time (s)"),) + tuple(
-                    up.Series(label=n, stroke=FIELD_COLORS[i % len(FIELD_COLORS)], width=1.5)
-                    for i, n in enumerate(names)
-                )
-                self.field_names = names
-            self.force.data = (f.time, *f.series)
-            self._set_clearance(traj)
+            with self.server.atomic():
+                self.charts["joints"].set_data(joint_data(traj))
+                self.charts["speed"].set_data(speed_data(traj))
+                self.field_names = traj.field_names
+                self.charts["force"].set_data(force_data(traj), traj.field_names)
+                self._set_clearance(traj)
+                self._show_cursor()
 
     def set_verification(self, traj: Trajectory, state: str, message: str = "") -> None:
         """The verification of the current plan finished (or failed): ``traj`` is
@@ -245,43 +376,47 @@ class Charts:
                 return  # the pending data update draws it
             self.traj = traj
             if state == "done":
-                self._set_clearance(traj)
+                with self.server.atomic():
+                    self._set_clearance(traj)
+                    self._show_cursor()
                 return
             titles = {
-                "pending": "Exact clearance (verification pending)",
-                "failed": "Exact clearance (verification failed)",
-                "off": "Exact clearance (verification off)",
+                "pending": "Exact clearance (mm): checking…",
+                "failed": f"Exact clearance: the check failed ({message})",
+                "off": "Exact clearance (mm): the check is off",
             }
-            self.clearance.title = titles.get(state, "Exact clearance")
+            self.clearance.title = titles.get(state, SPECS["clearance"].title)
 
     def _set_clearance(self, traj: Trajectory) -> None:
         c = clearance_data(traj)
+        chart = self.charts["clearance"]
         if c is None:
-            self.clearance.data = (np.zeros(2), np.full(2, np.nan))
-            self.clearance.title = "Exact clearance (verification pending)"
+            chart.clear()
+            self.clearance.title = "Exact clearance (mm): checking…"
             return
-        self.clearance.data = (c.time, *c.series)
+        chart.set_data(c)
         lo = np.nanmin(c.series[0]) if np.any(np.isfinite(c.series[0])) else math.nan
-        self.clearance.title = f"Exact clearance (min {lo:.1f} mm)"
+        self.clearance.title = f"Exact clearance (mm): min {lo:.1f} mm"
 
     # -- cursor -------------------------------------------------------------------------
-    def set_cursor(self, t: float | None, *, now: bool = False) -> None:
-        """Move the playback cursor to ``t`` (s); during playback at most every
-        :data:`CURSOR_INTERVAL_S` (``now`` for a scrub or a pause)."""
+    def set_cursor(self, t: float | None) -> None:
+        """The playback cursor and the legends' values at ``t`` (s); the caller decides
+        how often (:class:`~app.viewer.app.ViewerApp` sends it with the time field)."""
         with self._lock:
             if t == self._cursor_t:
                 return
-            if not now and time.monotonic() - self._cursor_sent_at < CURSOR_INTERVAL_S:
-                return
             self._cursor_t = t
-            self._cursor_sent_at = time.monotonic()
-            for chart, label in (
-                (self.joints, "deg"),
-                (self.speed, "mm/s"),
-                (self.force, "|F|"),
-                (self.clearance, "mm"),
-            ):
-                chart.axes = _axes(label, t)
+            with self.server.atomic():
+                self._show_cursor()
+
+    def _show_cursor(self) -> None:
+        t, traj = self._cursor_t, self.traj
+        for key, chart in self.charts.items():
+            values: tuple[float, ...] = ()
+            if traj is not None and traj.n_steps and t is not None:
+                k = int(np.clip(round(t / traj.scene.planner.dt_s), 0, traj.n_steps - 1))
+                values = self._values[key](traj, k)
+            chart.show_at(t, values)
 
     @property
     def cursor_time(self) -> float | None:

@@ -12,6 +12,7 @@ import viser
 from app.defaults import DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
 from app.viewer.app import ViewerApp
 from app.viewer.session import Session
+from app.viewer.warmup import Warmup
 from ff3d.data import scene_file
 from ff3d.errors import SceneError
 from ff3d.scene import Scene, load_scene
@@ -52,15 +53,24 @@ def start_app(
     port: int = DEFAULT_APP_PORT,
     *,
     verbose: bool = False,
+    plan: bool = True,
 ) -> AppHandle:
     """Serve the app (non-blocking) with ``scene`` (a name in ``scenes/`` or a file;
-    default :data:`~app.defaults.DEFAULT_SCENE`) loaded; ``port=0`` picks a free port."""
+    default :data:`~app.defaults.DEFAULT_SCENE`) loaded; ``port=0`` picks a free port.
+
+    The planner's kernels are made ready beside it from the start (compile-ahead,
+    :mod:`app.viewer.warmup`); its first plan waits for them. ``plan=False`` leaves the
+    planners stopped until ``handle.session.start()`` (a page then shows "Planning…").
+    """
     loaded = resolve_scene(scene)
+    warmup = Warmup()
+    warmup.start()  # before the server: compiling starts while viser starts up
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
     try:
-        session = Session(loaded, start=False)  # the app starts it once it listens
-        app = ViewerApp(server, session)
+        session = Session(loaded, start=False, before_first_plan=warmup.wait)
+        app = ViewerApp(server, session, warmup, start=plan)
     except BaseException:
+        warmup.close()
         server.stop()
         raise
     return AppHandle(server=server, session=session, app=app)

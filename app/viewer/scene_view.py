@@ -1,7 +1,7 @@
-"""The editable scene in the 3D view: obstacle meshes (work surfaces marked), the
-waypoints (the selected one numbered) and the straight path between them, the two gizmos
-(one on the selected obstacle, one on the selected waypoint), and where the camera
-starts.
+"""The editable scene in the 3D view: obstacle meshes (work surfaces marked, the
+selected one and the one a collision warning points at tinted), the waypoints (the
+selected one numbered, those out of the arm's reach red and labelled) and the straight
+path between them, and the gizmo on the one selected item (an obstacle or a waypoint).
 
 :meth:`SceneView.update` draws a scene by difference with what is drawn: a moved
 obstacle changes one pose, an edited one resends only its own mesh.
@@ -9,19 +9,19 @@ obstacle changes one pose, an edited one resends only its own mesh.
 
 from __future__ import annotations
 
-import contextlib
-import math
 import re
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 import viser
 
 from app.viewer import palette
-from app.viewer.editing import local_mesh, pick
+from app.viewer.editing import local_mesh
 from ff3d import transforms as tf
-from ff3d.scene import Scene
+from ff3d.scene import ObstacleSpec, Scene
 
 WAYPOINT_RADIUS_M = 0.015
 
@@ -37,27 +37,6 @@ def mix(
     c = np.clip((1 - amount) * np.asarray(rgb, dtype=np.float64) + amount * np.asarray(tint), 0, 1)
     r, g, b = (round(255 * float(x)) for x in c)
     return (r, g, b)
-
-
-def camera_view(scene: Scene, distance: float = 2.1) -> tuple[np.ndarray, np.ndarray]:
-    """A look-at target (between the robot and its path) and a camera position from
-    which no obstacle hides it (the first clear one of a few directions around it)."""
-    base = np.asarray(scene.robot.T_world_base)[:3, 3]
-    target = base + np.array([0.0, 0.0, 0.5])
-    if scene.path is not None and scene.path.waypoints:
-        c = np.mean([w.point for w in scene.path.waypoints], axis=0)
-        target = 0.5 * (target + c)
-    candidates = []
-    for elev in (-0.15, 0.1, -0.4):
-        for az in (-60.0, -120.0, -30.0, -150.0, 60.0, 120.0, 30.0, 150.0, 0.0, 180.0, -90.0, 90.0):
-            a = math.radians(az)
-            d = np.array([math.cos(a), math.sin(a), elev])
-            candidates.append(d / np.linalg.norm(d))
-    for d in candidates:
-        hit = pick(scene, target, d)
-        if hit is None or hit.distance > distance:
-            return target, target + distance * d
-    return target, target + distance * candidates[0]
 
 
 @dataclass
@@ -78,6 +57,11 @@ class SceneView:
         self.selected_label: viser.LabelHandle | None = None
         self.markers: viser.BatchedMeshHandle | None = None
         self.preview: viser.LineSegmentsHandle | None = None
+        self.out_of_reach: dict[int, viser.LabelHandle] = {}
+        #: the frame the waypoints hang from (the legend's "waypoint")
+        self.waypoint_layer = server.scene.add_frame("/path/waypoints", show_axes=False)
+        self.highlighted: str | None = None
+        self._selected: str | None = None
         self.obstacle_gizmo = server.scene.add_transform_controls(
             "/edit/obstacle_gizmo", scale=0.35, visible=False, depth_test=False
         )
@@ -91,47 +75,57 @@ class SceneView:
         self.gizmo_target: str | None = None  # the obstacle the gizmo is on
         self.gizmo_waypoint: int | None = None
 
-    def aim_camera(self, scene: Scene) -> None:
-        """Aim the initial camera (and every open tab's) at the robot and the path, from
-        a side no obstacle hides."""
-        target, position = camera_view(scene)
-        cam = self.server.initial_camera
-        cam.look_at = tuple(target)
-        cam.position = tuple(position)
-        cam.up = (0.0, 0.0, 1.0)
-        for client in self.server.get_clients().values():
-            with contextlib.suppress(Exception):  # the tab may have gone meanwhile
-                client.camera.look_at = tuple(target)
-                client.camera.position = tuple(position)
-
     def update(
         self,
         scene: Scene,
         selected_obstacle: str | None,
         selected_waypoint: int | None,
         dragging: frozenset[str] = frozenset(),
+        unreachable: Mapping[int, str] | None = None,
     ) -> None:
         """Draw ``scene``; ``dragging`` names the gizmos a user is dragging now
-        (``"obstacle"``, ``"waypoint"``): those are not moved under the user's hand."""
+        (``"obstacle"``, ``"waypoint"``): those are not moved under the user's hand;
+        ``unreachable`` the waypoints out of the arm's reach (index: why)."""
         with self._lock, self.server.atomic():
             self._update_obstacles(scene, selected_obstacle)
-            self._update_waypoints(scene, selected_waypoint)
+            self._update_waypoints(scene, selected_waypoint, unreachable or {})
             self._update_gizmos(scene, selected_obstacle, selected_waypoint, dragging)
 
+    def highlight(self, scene: Scene, obstacle: str | None) -> None:
+        """Tint ``obstacle`` as the one a body collides with (None: no tint)."""
+        with self._lock:
+            self.highlighted = obstacle
+        self.update_colors(scene)
+
+    def update_colors(self, scene: Scene) -> None:
+        with self._lock, self.server.atomic():
+            selected = self._selected
+            self._update_obstacles(scene, selected)
+
+    def obstacle_color(self, o: ObstacleSpec, selected: str | None) -> tuple[int, int, int]:
+        """An obstacle's colour: its own, tinted when it is a work surface, selected or
+        the one a collision warning points at."""
+        if o.name == self.highlighted:
+            return mix(o.color, palette.COLLIDING_OBSTACLE_TINT, 0.6)
+        if o.name == selected:
+            return mix(o.color, palette.SELECTED_TINT, 0.55)
+        if o.work_surface:
+            return mix(o.color, palette.WORK_SURFACE_TINT, 0.5)
+        return mix(o.color, (0.0, 0.0, 0.0), 0.0)
+
     def _update_obstacles(self, scene: Scene, selected: str | None) -> None:
+        self._selected = selected
         names = {o.name for o in scene.obstacles}
         for name in [n for n in self._drawn if n not in names]:
             self._remove(self._drawn.pop(name))
         for o in scene.obstacles:
             key = o.geometry_key()
-            if o.name == selected:
-                color = mix(o.color, palette.SELECTED_TINT, 0.55)
-            elif o.work_surface:
-                color = mix(o.color, palette.WORK_SURFACE_TINT, 0.5)
-            else:
-                color = mix(o.color, (0.0, 0.0, 0.0), 0.0)
+            color = self.obstacle_color(o, selected)
             d = self._drawn.get(o.name)
-            if d is None or d.key != key or d.color != color:
+            if d is not None and d.key == key and d.color != color:
+                d.handle.color = color  # a tint: the mesh stays
+                d.color = color
+            if d is None or d.key != key:
                 if d is not None:
                     self._remove(d)
                 mesh = local_mesh(scene, o.name)
@@ -163,56 +157,71 @@ class SceneView:
             d.label.remove()  # before its parent, which would take it along
         d.handle.remove()
 
-    def _update_waypoints(self, scene: Scene, selected: int | None) -> None:
+    def _update_waypoints(
+        self, scene: Scene, selected: int | None, unreachable: Mapping[int, str]
+    ) -> None:
         wps = [] if scene.path is None else [w.point for w in scene.path.waypoints]
         P = np.array(wps, dtype=np.float64).reshape(-1, 3)
         n = len(P)
-        if self.markers is not None and len(self.markers.batched_positions) != n:
+        if self.markers is not None and (n == 0 or len(self.markers.batched_positions) != n):
             self.markers.remove()
             self.markers = None
-        if n == 0:
-            if self.markers is not None:
-                self.markers.remove()
-                self.markers = None
-        else:
+        if n:
             colors = np.tile(np.array(palette.WAYPOINT, dtype=np.uint8), (n, 1))
+            for i in unreachable:
+                if 0 <= i < n:
+                    colors[i] = palette.COLLIDING
             if selected is not None and 0 <= selected < n:
                 colors[selected] = palette.SELECTED_WAYPOINT
             if self.markers is None:
-                import trimesh
-
                 s = trimesh.creation.icosphere(subdivisions=2, radius=WAYPOINT_RADIUS_M)
                 self.markers = self.server.scene.add_batched_meshes_simple(
-                    "/path/waypoints", s.vertices, s.faces,
+                    "/path/waypoints/markers", s.vertices, s.faces,
                     np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), P,
                     batched_colors=colors, lod="off",
                 )  # fmt: skip
             else:
                 self.markers.batched_positions = P.astype(np.float32)
                 self.markers.batched_colors = colors
-        # one label, on the selected waypoint: text labels are costly to render (a
-        # dozen of them halve a software renderer's frame rate)
-        if selected is not None and 0 <= selected < n:
-            if self.selected_label is None:
-                self.selected_label = self.server.scene.add_label(
-                    "/path/selected_label", str(selected + 1), position=P[selected]
-                )
-            self.selected_label.text = str(selected + 1)
-            self.selected_label.position = P[selected].copy()
-            self.selected_label.visible = True
-        elif self.selected_label is not None:
-            self.selected_label.visible = False
+        self._update_labels(P, selected, unreachable)
         if n >= 2:
             segs = np.stack([P[:-1], P[1:]], axis=1)
             if self.preview is None:
                 self.preview = self.server.scene.add_line_segments(
-                    "/path/preview", segs, palette.PATH_PREVIEW, thickness=0.002
+                    "/path/waypoints/preview", segs, palette.PATH_PREVIEW, thickness=0.002
                 )
             else:
                 self.preview.points = segs.astype(np.float32)
         elif self.preview is not None:
             self.preview.remove()
             self.preview = None
+
+    def _update_labels(
+        self, P: np.ndarray, selected: int | None, unreachable: Mapping[int, str]
+    ) -> None:
+        """One label on the selected waypoint, and one on each out of reach: text labels
+        are costly to render (a dozen of them halve a software renderer's frame rate)."""
+        n = len(P)
+        if selected is not None and 0 <= selected < n:
+            if self.selected_label is None:
+                self.selected_label = self.server.scene.add_label(
+                    "/path/waypoints/selected_label", str(selected + 1), position=P[selected]
+                )
+            self.selected_label.text = str(selected + 1)
+            self.selected_label.position = P[selected].copy()
+            self.selected_label.visible = True
+        elif self.selected_label is not None:
+            self.selected_label.visible = False
+        for i in [i for i in self.out_of_reach if i not in unreachable or i >= n]:
+            self.out_of_reach.pop(i).remove()
+        for i in unreachable:
+            if 0 <= i < n and i not in self.out_of_reach:
+                self.out_of_reach[i] = self.server.scene.add_label(
+                    f"/path/waypoints/out_of_reach_{i}", f"{i + 1}: out of reach",
+                    position=P[i],
+                )  # fmt: skip
+            elif i in self.out_of_reach:
+                self.out_of_reach[i].position = P[i].copy()
 
     def _update_gizmos(
         self,

@@ -11,12 +11,15 @@ Two worker threads do the work, each on the newest input only:
   reusing cached obstacle BVHs, so a dragged obstacle rebuilds nothing), and publishes
   the result unless a newer edit arrived meanwhile (a stale result is dropped, never
   drawn);
-- the **checker** then plans the same scene with the fields off (what the fields avoid)
-  and runs the exact verification (:func:`ff3d.verification.verify`), and publishes each as
-  it finishes, again only while its generation is the newest.
+- the **checker** then plans the same scene with the fields off (what the fields avoid),
+  runs the exact verification (:func:`ff3d.verification.verify`) of the plan and then of
+  the fields-off plan (what it would hit), and publishes each as it finishes, again only
+  while its generation is the newest.
 
 Listeners get ``(result, what)`` with ``what`` one of ``"plan"``, ``"compare"``,
-``"verify"``; they run on the worker threads and must draw quickly.
+``"verify"``, ``"compare_verify"``; they run on the worker threads and must draw
+quickly. Stage listeners (:meth:`Session.on_stage`) hear what the workers start, so a
+page can say "planning…" or "checking exactly…" while it happens.
 """
 
 from __future__ import annotations
@@ -41,8 +44,12 @@ log = logging.getLogger(__name__)
 MAX_UNDO = 200
 
 VerifyState = Literal["off", "pending", "done", "failed"]
+#: What a worker starts on a generation: its plan, the fields-off plan, the exact check
+#: of the plan, the exact check of the fields-off plan.
+Stage = Literal["planning", "comparing", "checking", "checking_compare"]
 Listener = Callable[["PlanResult", str], None]
 SceneListener = Callable[[Scene, int], None]
+StageListener = Callable[[int, Stage], None]
 
 
 def describe_error(e: BaseException) -> str:
@@ -72,10 +79,12 @@ class PlanResult:
         prepared: robot, geometry and path the plan used.
         error: why there is no plan (the scene cannot be planned), for the user.
         compare: the same scene planned with the force fields off (None until the
-            checker gets to it, or if that plan failed).
+            checker gets to it, or if that plan failed); its ``verification`` is set once
+            ``compare_state`` is ``done``.
         verify_state: ``pending`` until the exact check ran, then ``done``, or
             ``failed`` with ``verify_message``; ``off`` if the session does not verify.
         verify_message: why the verification failed.
+        compare_state: the same for the fields-off plan's exact check.
         plan_time_s: wall time of prepare + plan, s.
         edited_at: ``time.perf_counter()`` of the edit that made this generation.
     """
@@ -88,6 +97,7 @@ class PlanResult:
     compare: Trajectory | None = None
     verify_state: VerifyState = "off"
     verify_message: str = ""
+    compare_state: VerifyState = "off"
     plan_time_s: float = 0.0
     edited_at: float = 0.0
 
@@ -111,10 +121,18 @@ class Session:
         compare: also plan every generation with the fields off.
         verify: run the exact verification after every plan.
         start: start the worker threads now (tests may start them later).
+        before_first_plan: called once on the planner thread before its first plan (the
+            app waits there for its compile-ahead, :mod:`app.viewer.warmup`).
     """
 
     def __init__(
-        self, scene: Scene, *, compare: bool = True, verify: bool = True, start: bool = True
+        self,
+        scene: Scene,
+        *,
+        compare: bool = True,
+        verify: bool = True,
+        start: bool = True,
+        before_first_plan: Callable[[], object] | None = None,
     ):
         self._cond = threading.Condition(threading.RLock())
         self._scene = scene
@@ -129,6 +147,8 @@ class Session:
         self._closed = False
         self._listeners: list[Listener] = []
         self._scene_listeners: list[SceneListener] = []
+        self._stage_listeners: list[StageListener] = []
+        self._before_first_plan = before_first_plan
         self.compare_enabled = compare
         self.verify_enabled = verify
         self._threads = [
@@ -182,6 +202,17 @@ class Session:
     def on_scene_change(self, listener: SceneListener) -> None:
         """Call ``listener(scene, generation)`` after every edit, in the editing thread."""
         self._scene_listeners.append(listener)
+
+    def on_stage(self, listener: StageListener) -> None:
+        """Call ``listener(generation, stage)`` when a worker starts a stage, on its thread."""
+        self._stage_listeners.append(listener)
+
+    def _enter(self, gen: int, stage: Stage) -> None:
+        for cb in list(self._stage_listeners):
+            try:
+                cb(gen, stage)
+            except Exception as e:  # a drawing bug must not stop the worker
+                describe_error(e)
 
     # -- editing -----------------------------------------------------------------------
     def edit(
@@ -273,7 +304,7 @@ class Session:
         self,
         generation: int | None = None,
         *,
-        what: Literal["plan", "compare", "verify"] = "plan",
+        what: Literal["plan", "compare", "verify", "compare_verify"] = "plan",
         timeout: float = 30.0,
     ) -> PlanResult:
         """Block until the result of ``generation`` (default: the current one) or a
@@ -300,6 +331,8 @@ class Session:
             return True
         if what == "compare":
             return r.compare is not None
+        if what == "compare_verify":
+            return r.compare_state != "pending"
         return r.verify_state not in ("pending",)
 
     # -- workers -----------------------------------------------------------------------
@@ -318,6 +351,11 @@ class Session:
                 t.join(timeout=5.0)
 
     def _plan_loop(self) -> None:
+        if self._before_first_plan is not None:
+            try:
+                self._before_first_plan()
+            except Exception as e:  # plan anyway (compiling here if need be)
+                describe_error(e)
         while True:
             with self._cond:
                 while not self._closed and self._generation == self._taken:
@@ -327,6 +365,7 @@ class Session:
                 gen, scene = self._generation, self._scene
                 edited_at = self._edited_at.get(gen, 0.0)
                 self._taken = gen
+            self._enter(gen, "planning")
             result = self._plan_one(gen, scene, edited_at)
             with self._cond:
                 if self._closed:
@@ -350,12 +389,14 @@ class Session:
         except Exception as e:
             return PlanResult(gen, scene, None, None, error=describe_error(e), edited_at=edited_at)
         state: VerifyState = "pending" if self.verify_enabled else "off"
+        both = self.verify_enabled and self.compare_enabled
         return PlanResult(
             gen,
             scene,
             traj,
             prep,
             verify_state=state,
+            compare_state="pending" if both else "off",
             plan_time_s=time.perf_counter() - t0,
             edited_at=edited_at,
         )
@@ -366,6 +407,13 @@ class Session:
                 continue  # superseded meanwhile
             if job.verify_state == "pending":
                 self._verify(job)
+            if job.compare_state == "pending" and not self._superseded(job.generation):
+                self._verify_compare(job.generation)
+
+    def _superseded(self, gen: int) -> bool:
+        """A newer plan waits for the checker, or a newer edit was made."""
+        with self._cond:
+            return self._check_box is not None or gen != self._generation
 
     def _next_check(self) -> PlanResult | None:
         """The newest plan waiting for its comparison and check (None: closed)."""
@@ -381,22 +429,40 @@ class Session:
     def _compare(self, job: PlanResult) -> bool:
         """Plan ``job``'s scene with the fields off and publish it; False if stale."""
         assert job.prepared is not None
+        self._enter(job.generation, "comparing")
         try:
             off = job.scene.replace(planner=dataclasses.replace(job.scene.planner, fields=False))
             cmp = plan(off, prepared=dataclasses.replace(job.prepared, scene=off))
         except Exception as e:  # no comparison (a bug is logged); the check goes on
             describe_error(e)
-            return True
+            return self._publish(job.generation, compare_state="failed")
         return self._publish(job.generation, compare=cmp)
 
     def _verify(self, job: PlanResult) -> None:
         assert job.traj is not None and job.prepared is not None
+        self._enter(job.generation, "checking")
         try:
             v = verify(job.traj, job.prepared)
         except Exception as e:
             self._publish(job.generation, verify_state="failed", verify_message=describe_error(e))
             return
         self._publish(job.generation, verification=v, verify_state="done")
+
+    def _verify_compare(self, gen: int) -> None:
+        """The exact check of the fields-off plan of generation ``gen`` (what it hits)."""
+        with self._cond:
+            r = self._latest
+        if r is None or r.generation != gen or r.compare is None or r.prepared is None:
+            return
+        self._enter(gen, "checking_compare")
+        cmp = r.compare
+        try:
+            v = verify(cmp, dataclasses.replace(r.prepared, scene=cmp.scene))
+        except Exception as e:  # the plan's own check stands; this one says why not
+            describe_error(e)
+            self._publish(gen, compare_state="failed")
+            return
+        self._publish(gen, compare=dataclasses.replace(cmp, verification=v), compare_state="done")
 
     def _publish(self, gen: int, *, verification: Any = None, **changes: Any) -> bool:
         """Update the newest result if it still is ``gen``; False if it is stale."""
@@ -409,7 +475,10 @@ class Session:
             r = dataclasses.replace(r, **changes)
             self._latest = r
             self._cond.notify_all()
-        what = "compare" if "compare" in changes else "verify"
+        if "compare_state" in changes and changes["compare_state"] != "pending":
+            what = "compare_verify"
+        else:
+            what = "compare" if "compare" in changes else "verify"
         self._emit(r, what)
         return True
 

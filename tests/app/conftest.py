@@ -24,6 +24,9 @@ from ff3d.data import list_scenes
 
 #: float32 on the wire (viser stores positions, scales and points as float32)
 F32 = 2e-6
+#: The first plan of a test run may compile the planner's kernels (once after an
+#: install or an engine change, about half a minute; more on a busy machine).
+FIRST_PLAN_S = 300.0
 
 
 def case_names() -> list[str]:
@@ -94,7 +97,7 @@ def app() -> Iterator[AppHandle]:
     """The app on case 1, planned and drawn."""
     h = start_app("case1_ceiling", port=0)
     try:
-        h.app.wait_drawn()
+        h.app.wait_drawn(timeout=FIRST_PLAN_S)
         yield h
     finally:
         h.stop()
@@ -108,7 +111,7 @@ def start() -> Iterator[Callable[..., AppHandle]]:
     def make(scene: str | None = None) -> AppHandle:
         h = start_app(scene, port=0)
         handles.append(h)
-        h.app.wait_drawn()
+        h.app.wait_drawn(timeout=FIRST_PLAN_S)
         return h
 
     yield make

@@ -1,16 +1,19 @@
 """What the app draws is the plan (a real ViserServer in process): the ellipsoids,
 min-Cx points, force arrows, stream and trail of a step are the trajectory's numbers,
-the charts carry its series in display units, playback moves them together, the
-fields-off ghost and the warnings jump to their time."""
+the charts carry its series in display units with their values at the playback time,
+playback moves them together (the time field and the cursor agree), the fields-off
+ghost shows what it hits, and the warnings say it whole and jump to their time."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from app.viewer import AppHandle, plan_warnings
+from app.viewer import AppHandle, palette, plan_warnings
+from app.viewer.compare_view import colliding_bodies, first_collision
 from app.viewer.drawing import ARROW_AT_KF_M, TRAIL_CHUNK, force_rgb, planned_directions
-from app.viewer.plots import MAX_POINTS, bucket
+from app.viewer.plots import MAX_POINTS, bucket, nice_ticks, tick_label
+from app.viewer.scene_view import mix
 from ff3d import transforms as tf
 from ff3d.field import ellipsoid
 from tests.app.conftest import F32, click, ray_to, wait_until
@@ -58,7 +61,7 @@ def test_drawn_fields_arrows_trail_and_plots_match_the_trajectory(app: AppHandle
                 d.points.batched_positions[f], traj.min_point[k, f], atol=F32
             )
     np.testing.assert_allclose(d.stream.points[0], [traj.nozzle[k], traj.spot[k]], atol=F32)
-    np.testing.assert_allclose(d.robot._urdf.cfg, traj.joints[k], atol=1e-12)
+    np.testing.assert_allclose(d.robot.cfg, traj.joints[k], atol=1e-12)
     np.testing.assert_allclose(d.trail_points(), traj.nozzle[: k + 1], atol=F32)
     assert len(d.trail_chunks) == k // TRAIL_CHUNK
     np.testing.assert_allclose(d.directions.points, planned_directions(traj), atol=F32)
@@ -69,14 +72,40 @@ def test_drawn_fields_arrows_trail_and_plots_match_the_trajectory(app: AppHandle
     for j in range(6):
         np.testing.assert_allclose(c.joints.data[1 + j], np.degrees(traj.joints[:, j]))
     np.testing.assert_allclose(c.speed.data[1], 1e3 * traj.nozzle_speed())
-    for f in range(len(fields)):
-        np.testing.assert_allclose(c.force.data[1 + f], np.linalg.norm(traj.force[:, f], axis=1))
+    for f, fc in enumerate(fields):  # as a fraction of the link's Kf
+        np.testing.assert_allclose(
+            c.force.data[1 + f], np.linalg.norm(traj.force[:, f], axis=1) / fc.kf
+        )
     if r.verify_state == "done":
         clear = np.asarray(traj.verification.clearance)
         np.testing.assert_allclose(
             c.clearance.data[1], np.where(np.isfinite(clear), 1e3 * clear, np.nan)
         )
     assert c.joints.axes[2]["splits"] == [pytest.approx(traj.time[k])]
+    # the legends carry the values at the playback time, without hovering
+    labels = [sr["label"] for sr in c.joints.series[1:]]
+    assert labels == [f"J{j + 1} {np.degrees(traj.joints[k, j]):.1f}°" for j in range(6)]
+    f_labels = [sr["label"] for sr in c.force.series[1:]]
+    ratios = np.linalg.norm(traj.force[k], axis=1) / [fc.kf for fc in fields]
+    assert f_labels == [f"{fc.name} {r:.2f}" for fc, r in zip(fields, ratios)]
+    # every axis says its unit and starts the time at 0
+    for chart in (c.joints, c.speed, c.force, c.clearance):
+        x, y = chart.axes[0], chart.axes[1]
+        assert x["label"] == "time (s)" and x["splits"][0] == 0.0
+        assert "(" in y["label"] or "/" in y["label"]
+
+
+def test_axes_get_round_ticks_with_zero() -> None:
+    for lo, hi in ((0.0, 114.8), (-93.3, 107.1), (0.0, 61.0), (-3.2, 0.4), (12.7, 13.1)):
+        start, end, ticks = nice_ticks(lo, hi)
+        assert start <= lo + 1e-9 and end >= hi - 1e-9 and 4 <= len(ticks) <= 9
+        if start <= 0.0 <= end:
+            assert 0.0 in ticks  # 0 is a tick whenever it is in range
+        steps = np.diff(ticks)
+        np.testing.assert_allclose(steps, steps[0])
+    assert nice_ticks(0.0, 114.8)[2] == [0.0, 25.0, 50.0, 75.0, 100.0, 125.0]
+    assert [tick_label(t, [0.0, 0.25]) for t in (0.0, 0.25, 0.5)] == ["0.00", "0.25", "0.50"]
+    assert tick_label(100.0, [0.0, 25.0]) == "100"
 
 
 def test_long_plans_are_bucketed_without_losing_peaks() -> None:
@@ -102,7 +131,8 @@ def test_playback_moves_robot_and_cursor(app: AppHandle) -> None:
     assert not app.app.playback.playing and p.play.label == "Play"
     t = app.app.playback.time
     assert k == round(t / 0.1)
-    np.testing.assert_allclose(app.app.drawing.robot._urdf.cfg, traj.joints[k], atol=1e-12)
+    np.testing.assert_allclose(app.app.drawing.robot.cfg, traj.joints[k], atol=1e-12)
+    # one source of truth: the time field and the charts' cursor say the paused time
     assert p.time.value == pytest.approx(t, abs=1e-3)
     assert app.app.charts.cursor_time == pytest.approx(t)
     # scrubbing the time slider jumps there
@@ -110,16 +140,56 @@ def test_playback_moves_robot_and_cursor(app: AppHandle) -> None:
     assert app.app.drawing.step == 200
 
 
-def test_fields_off_comparison_and_warnings_jump(app: AppHandle) -> None:
-    r = app.session.wait(what="compare")
+def test_a_late_playback_frame_never_overwrites_the_paused_time(app: AppHandle) -> None:
+    # many pauses and seeks while playing fast: after each pause, the slider, the cursor
+    # and the robot all show the clock's time (a frame read before the pause is dropped)
+    pb, p = app.app.playback, app.app.controls.playback
+    pb.set_speed(20.0)
+    for i in range(8):
+        pb.play()
+        wait_until(lambda: app.app.drawing.step > 0, what="playing")
+        pb.pause()
+        t = pb.time
+        assert p.time.value == pytest.approx(t, abs=1e-3)
+        assert app.app.charts.cursor_time == pytest.approx(t)
+        assert app.app.drawing.step == round(t / 0.1)
+        pb.seek(3.0 * i)
+        assert p.time.value == pytest.approx(3.0 * i) and app.app.charts.cursor_time == 3.0 * i
+
+
+def test_fields_off_comparison_lists_and_marks_what_it_hits(app: AppHandle) -> None:
+    r = app.session.wait(what="compare_verify")
     app.app.wait_drawn(r.generation)
-    app.app.controls.playback.compare.value = True
-    d = app.app.drawing
-    wait_until(lambda: d.compare is not None, what="comparison drawn")
-    assert d.ghost_root.visible
-    np.testing.assert_allclose(d.ghost_path.points[:, 0], r.compare.nozzle[:-1], atol=F32)
-    assert not r.compare.scene.planner.fields and r.compare.force_magnitude.max() == 0
-    # plan with the fields off: the case says the wrist runs into the flank
+    cmp = r.compare
+    assert not cmp.scene.planner.fields and cmp.force_magnitude.max() == 0
+    assert r.compare_state == "done" and cmp.verification is not None
+    d, c = app.app.drawing, app.app.controls.compare
+    c.show.value = True  # the folder's checkbox shows the ghost (and the legend says so)
+    assert d.ghost.root.visible and d.layer_visible("ghost")
+    assert "hidden" not in app.app.controls.view.legend["ghost"].label
+    np.testing.assert_allclose(d.ghost.path.points[:, 0], cmp.nozzle[:-1], atol=F32)
+    # the case's fields-off collisions in words, with the bodies' names
+    collisions = cmp.verification.collisions
+    assert collisions, "case 1 with the fields off hits the flank"
+    text = c.text.content
+    assert "collides" in text and "wrist (link5) hits flank" in text
+    assert "stream hits" in text
+    # jump to the first: the ghost at that time, its colliding links red, the obstacle tinted
+    first = first_collision(cmp)
+    c.jump.value = True
+    k = int(first["first_step"])
+    assert not app.app.playback.playing and d.step == k and d.ghost.step == k
+    hit = colliding_bodies(cmp)[k]
+    assert first["body"] in hit
+    assert d.ghost.robot.painted() == hit & d.ghost.robot.links and d.ghost.robot.painted()
+    assert app.app.view.highlighted == first["obstacle"]
+    # a step without collision: no red link
+    free = next(j for j, b in enumerate(colliding_bodies(cmp)) if not b)
+    app.app.actions.jump_to(free * 0.1)
+    assert not d.ghost.robot.painted()
+
+
+def test_warnings_are_whole_name_bodies_and_jump_with_a_highlight(app: AppHandle) -> None:
     g = app.session.generation
     app.app.controls.parameters.input("planner.fields").value = False
     r = app.session.wait(g + 1, what="verify")
@@ -128,9 +198,22 @@ def test_fields_off_comparison_and_warnings_jump(app: AppHandle) -> None:
         pytest.skip(f"verification {r.verify_state}: {r.verify_message}")
     warnings = [w for w in plan_warnings(r) if w.time_s is not None]
     assert warnings, "case 1 with the fields off should collide"
-    wait_until(lambda: app.app.controls.status.warning_buttons, what="warning buttons")
-    buttons = app.app.controls.status.warning_buttons
-    assert "Collision" in buttons[0].label
-    buttons[0].value = True  # click: jump there
-    assert app.app.drawing.step == round(warnings[0].time_s / 0.1)
+    status = app.app.controls.status
+    wait_until(lambda: status.warning_buttons, what="warning buttons")
+    first = warnings[0]
+    assert first.kind == "collision" and first.body and first.obstacle
+    text = status.warning_texts[0].content
+    assert "wrist (link5) hits flank" in text and "mm deep" in text  # whole, not cut
+    assert len(text) > 90
+    status.warning_buttons[0].value = True  # click: jump there
+    assert app.app.drawing.step == round(first.time_s / 0.1)
     assert not app.app.playback.playing
+    assert app.app.drawing.highlighted == {first.body}
+    assert first.body in app.app.drawing.robot.painted()
+    assert app.app.view.highlighted == first.obstacle
+    o = app.session.scene.obstacle(first.obstacle)
+    tinted = mix(o.color, palette.COLLIDING_OBSTACLE_TINT, 0.6)
+    assert tuple(app.app.view._drawn[first.obstacle].handle.color) == tinted
+    # playing on clears the highlight
+    app.app.actions.seek(0.0)
+    assert not app.app.drawing.robot.painted() and app.app.view.highlighted is None

@@ -36,7 +36,7 @@ def test_each_case_loads_plans_and_draws(start, case: str) -> None:
     # the waypoints, the robot at the plan's first step, the case in the picker
     assert len(h.app.view.markers.batched_positions) == len(scene.path.waypoints)
     assert h.app.drawing.step == 0
-    np.testing.assert_allclose(h.app.drawing.robot._urdf.cfg, r.traj.joints[0], atol=1e-12)
+    np.testing.assert_allclose(h.app.drawing.robot.cfg, r.traj.joints[0], atol=1e-12)
     assert set(case_names()) <= set(h.app.controls.scene.case.options)
     assert h.app.controls.scene.case.value == case
 

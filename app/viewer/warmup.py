@@ -1,0 +1,233 @@
+"""Compile ahead: the planner's kernels made ready at start-up, in a child process.
+
+The planner's numba kernels are compiled once after an install (about half a minute)
+and cached on disk; later runs load them in about a second. Compiling holds the
+interpreter most of that time, so in the app's own process it would starve viser's
+event loop (a page that connects meanwhile stays blank). At start-up the app therefore
+runs ``python -m app.viewer.warmup`` beside itself: the child plans and checks the
+default scene, which compiles the kernels into numba's cache (or just loads them), and
+reports on its stdout whether it compiles; the app's planner waits for it and then
+loads the cached kernels.
+
+Whether a kernel is compiled rather than loaded is what numba says: its
+``numba:compile`` event fires for a compile and never for a cache hit. The app's own
+process listens too (:func:`watch_compiles`), so a compile there (a cache that could
+not be written) is shown as such and not as a long "planning…".
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, Literal
+
+log = logging.getLogger(__name__)
+
+#: How long compiling the kernels takes on a 2-core machine, s (measured: about 22 s
+#: for the plan and its exact check alone, more while the app serves a page).
+COMPILE_ESTIMATE_S = 30.0
+#: The longest the app's planner waits for the child, s (then it plans anyway).
+MAX_WAIT_S = 300.0
+
+WarmState = Literal["idle", "starting", "compiling", "done", "failed"]
+
+
+class _CompileWatch:
+    """Counts the numba compiles running now in this process (``numba:compile``)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.running = 0
+        self.since: float | None = None  # monotonic time the current compiles began
+        self.total = 0
+        self.listeners: list[Callable[[bool], None]] = []
+
+    def started(self) -> None:
+        with self._lock:
+            self.running += 1
+            self.total += 1
+            first = self.running == 1
+            if first:
+                self.since = time.monotonic()
+        if first:
+            self._tell(True)
+
+    def ended(self) -> None:
+        with self._lock:
+            self.running = max(0, self.running - 1)
+            last = self.running == 0
+            if last:
+                self.since = None
+        if last:
+            self._tell(False)
+
+    def _tell(self, compiling: bool) -> None:
+        for cb in list(self.listeners):
+            try:
+                cb(compiling)
+            except Exception:  # a listener's bug must not break a compile
+                log.exception("compile listener failed")
+
+
+_WATCH: _CompileWatch | None = None
+_WATCH_LOCK = threading.Lock()
+
+
+def watch_compiles() -> _CompileWatch:
+    """This process's numba compiles, watched from the first call on (idempotent)."""
+    global _WATCH
+    with _WATCH_LOCK:
+        if _WATCH is None:
+            from numba.core import event
+
+            watch = _CompileWatch()
+
+            class _Listener(event.Listener):  # type: ignore[misc]
+                def on_start(self, ev: Any) -> None:
+                    watch.started()
+
+                def on_end(self, ev: Any) -> None:
+                    watch.ended()
+
+            event.register("numba:compile", _Listener())
+            _WATCH = watch
+        return _WATCH
+
+
+def kernels_loaded() -> bool:
+    """The step kernel is already compiled or loaded in this process (a second app in
+    the same process, the tests): nothing to make ready."""
+    from ff3d._step import run_steps_nb
+
+    return bool(run_steps_nb.signatures)
+
+
+class Warmup:
+    """The compile-ahead child of one app, and what it reports.
+
+    ``state``: ``idle`` (not started), ``starting`` (the child imports and loads the
+    cached kernels), ``compiling`` (it compiles them: the first run after an install),
+    ``done`` or ``failed`` (the app plans anyway, compiling itself if need be).
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self.state: WarmState = "idle"
+        self.started_at = 0.0  # time.monotonic()
+        self.compile_started_at: float | None = None
+        self.seconds: float | None = None
+        self.message = ""
+        self._proc: subprocess.Popen[str] | None = None
+        self.listeners: list[Callable[[WarmState], None]] = []
+
+    def start(self) -> None:
+        """Start the child (non-blocking); nothing to do if the kernels are loaded."""
+        with self._cond:
+            if self.state != "idle":
+                return
+            self.started_at = time.monotonic()
+            if kernels_loaded():
+                self.seconds = 0.0
+                self._set("done")
+                return
+            cmd = [sys.executable, "-m", "app.viewer.warmup"]
+            try:
+                self._proc = subprocess.Popen(
+                    cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+                )
+            except OSError as e:
+                self.message = f"could not start the compile-ahead process: {e}"
+                self._set("failed")
+                return
+            self._set("starting")
+        threading.Thread(target=self._read, name="ff3d-warmup", daemon=True).start()
+
+    def _set(self, state: WarmState) -> None:
+        self.state = state
+        self._cond.notify_all()
+        for cb in list(self.listeners):
+            try:
+                cb(state)
+            except Exception:
+                log.exception("warm-up listener failed")
+
+    def _read(self) -> None:
+        assert self._proc is not None and self._proc.stdout is not None
+        for line in self._proc.stdout:
+            try:
+                msg = json.loads(line)
+            except ValueError:
+                continue
+            with self._cond:
+                if msg.get("compiling") and self.state == "starting":
+                    self.compile_started_at = time.monotonic()
+                    self._set("compiling")
+        code = self._proc.wait()
+        with self._cond:
+            self.seconds = time.monotonic() - self.started_at
+            if code == 0:
+                self._set("done")
+            else:
+                self.message = f"the compile-ahead process exited with code {code}"
+                self._set("failed")
+
+    def wait(self, timeout: float = MAX_WAIT_S) -> WarmState:
+        """Block until the child is done (or failed, or ``timeout`` s passed)."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self.state in ("starting", "compiling"):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._cond.wait(left)
+            return self.state
+
+    def close(self) -> None:
+        """Stop the child if it still runs (the app is stopping)."""
+        with self._cond:
+            proc = self._proc
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def _say(**msg: Any) -> None:
+    print(json.dumps(msg), flush=True)
+
+
+def main() -> int:
+    """The child: plan and check the default scene (the kernels do not depend on the
+    scene), saying on stdout when it starts compiling and when it is done."""
+    from app.defaults import DEFAULT_SCENE
+
+    t0 = time.perf_counter()
+    said: list[bool] = []
+
+    def compiling(on: bool) -> None:
+        if on and not said:
+            said.append(True)
+            _say(compiling=True)
+
+    watch_compiles().listeners.append(compiling)
+    from ff3d.data import scene_file
+    from ff3d.planner import plan, prepare
+    from ff3d.scene import load_scene
+    from ff3d.verification import verify
+
+    scene = load_scene(scene_file(DEFAULT_SCENE))
+    prep = prepare(scene)
+    verify(plan(scene, prepared=prep), prep)
+    _say(done=True, seconds=time.perf_counter() - t0, compiled=bool(said))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
