@@ -5,16 +5,12 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import socket
-import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
-import uvicorn
 import yaml
 
 from app.api.pool import WARM_UP_SCENE
@@ -38,28 +34,12 @@ def scene_dir(tmp_path: Path) -> Path:
     return tmp_path
 
 
-@contextlib.contextmanager
-def api_server(workers: int = 2) -> Iterator[str]:
-    """The REST API on a real uvicorn on 127.0.0.1 (a free port); its base URL."""
-    from app.api import ApiSettings, create_api
+def api_server(workers: int = 2) -> contextlib.AbstractContextManager[str]:
+    """The REST API on a real uvicorn on 127.0.0.1 (a free port), its pool warm; its
+    base URL (the benchmark's own server)."""
+    from app.bench.rest import api_server as serve
 
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    config = uvicorn.Config(create_api(ApiSettings(workers=workers)), log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    try:
-        while not server.started:  # startup includes warming the workers
-            assert thread.is_alive(), "uvicorn did not start"
-            time.sleep(0.05)
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=60)
-        sock.close()
+    return serve(workers)
 
 
 def wait_sweep(http: httpx.Client, sweep_id: str, timeout: float = 120.0) -> dict[str, Any]:
