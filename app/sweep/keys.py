@@ -184,3 +184,17 @@ def param_of(path: list[Token]) -> Param | None:
     else:
         return None
     return next((p for p in PARAMS if p.path == where), None)
+
+
+def apply_values(
+    doc: Mapping[str, Any], complete: Mapping[str, Any], values: Mapping[str, Any]
+) -> dict[str, Any]:
+    """``doc`` with every ``{key: value}`` set (a sweep's row back onto its scene).
+
+    Raises:
+        KeyProblem: a key the scene does not have.
+    """
+    out: Mapping[str, Any] = doc
+    for key, value in values.items():
+        out = set_key(out, check_key(key, out, complete), value, complete)
+    return dict(out)

@@ -151,9 +151,11 @@ def _numeric(values: Sequence[Any]) -> bool:
     )
 
 
-def figure_columns(table: Table, wanted: Sequence[str] = ()) -> list[str]:
+def figure_columns(
+    table: Table, wanted: Sequence[str] = (), limit: int | None = MAX_FIGURES
+) -> list[str]:
     """The summary figures to draw: ``wanted`` (those the table has), else the numeric
-    ones that vary over the plans, the usual ones first, at most :data:`MAX_FIGURES`."""
+    ones that vary over the plans, the usual ones first, at most ``limit``."""
     if wanted:
         return [c for c in wanted if c in table.columns]
     first_summary = table.columns.index("error") + 1
@@ -163,7 +165,7 @@ def figure_columns(table: Table, wanted: Sequence[str] = ()) -> list[str]:
         if c not in _NOT_FIGURES and _numeric(col := table.column(c)) and len(set(col) - {None}) > 1
     ]
     ordered = [c for c in _FIRST if c in candidates] + [c for c in candidates if c not in _FIRST]
-    return ordered[:MAX_FIGURES]
+    return ordered[:limit]
 
 
 def _positions(values: list[Any]) -> tuple[list[float], list[str] | None]:
@@ -316,3 +318,51 @@ def write_results(
     write_atomic(out_dir / "best.md", best_md(table, title=title).encode())
     files.append(out_dir / "best.md")
     return Written(tuple(files), tuple(notes))
+
+
+def _parsed(text: str) -> Any:
+    """A CSV cell as :func:`csv_bytes` wrote it: empty None, True/False, int, float, JSON
+    lists and mappings, else the text."""
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    if text[:1] in "[{":
+        try:
+            return json.loads(text)
+        except ValueError:
+            pass
+    return text
+
+
+def table_from_csv(data: bytes, source: str = "results.csv") -> Table:
+    """A ``results.csv`` read back (the swept keys are the columns between ``scene`` and
+    ``status``).
+
+    Raises:
+        SweepError: not a sweep's results table (the message says what is missing).
+    """
+    from app.sweep.spec import SweepError
+
+    try:
+        rows = list(csv.reader(io.StringIO(data.decode("utf-8-sig"))))
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise SweepError("", f"not a CSV file: {e}", source) from None
+    if not rows:
+        raise SweepError("", "empty file", source)
+    head = rows[0]
+    missing = [c for c in ("plan", "scene", "status", "error") if c not in head]
+    if missing or head.index("scene") > head.index("status"):
+        raise SweepError("", f"not a sweep's results (no column {', '.join(missing)})", source)
+    keys = head[head.index("scene") + 1 : head.index("status")]
+    out = []
+    for n, r in enumerate(rows[1:], start=2):
+        if len(r) != len(head):
+            raise SweepError(f"line {n}", f"{len(r)} cells for {len(head)} columns", source)
+        out.append({c: _parsed(v) for c, v in zip(head, r)})
+    return Table(tuple(head), tuple(out), tuple(keys))

@@ -32,6 +32,7 @@ from app.viewer import camera, plots, status
 from app.viewer.actions import Actions
 from app.viewer.controls import compare, export, obstacles, parameters, path, playback, robot
 from app.viewer.controls import scene as scene_controls
+from app.viewer.controls import sweep as sweep_controls
 from app.viewer.controls import view as view_controls
 from app.viewer.drawing import PlanDrawing, step_at
 from app.viewer.playback import Playback
@@ -93,6 +94,8 @@ def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) ->
         parameters_c = parameters.build(gui, actions, scene)
     with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
         export_c = export.build(gui, actions)
+    with tabs.add_tab("Sweep", viser.Icon.CHART_DOTS):
+        sweep_controls.build(gui, actions)  # kept alive by its widgets' callbacks
     return Controls(
         actions.wire, playback_c, status_c, view_c, compare_c, scene_c, path_c, obstacles_c,
         robot_c, parameters_c, export_c,
