@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ff3d import transforms as tf
+from ff3d._fcl_check import winding_numbers
 from ff3d.planner import plan, prepare
 from ff3d.robot import CollisionShape
 from ff3d.scene import Scene, scene_from_dict
@@ -26,10 +27,10 @@ from ff3d.trajectory import PreparedPlan, Trajectory, Verification
 from ff3d.verification import (
     STREAM_RADIUS_M,
     TOOL_RADIUS_M,
-    _winding_numbers,
     joint_limit_violations,
     joint_speed_violations,
     verify,
+    verify_reference,
 )
 
 MM = 1e-3
@@ -527,13 +528,14 @@ def _brute_force(prep: PreparedPlan, traj: Trajectory, stop: float) -> np.ndarra
     return out
 
 
-def test_branch_and_bound_equals_all_pairs(rng: np.random.Generator) -> None:
+def test_reference_branch_and_bound_equals_all_pairs(rng: np.random.Generator) -> None:
+    # the FCL twin (tests/ff3d/test_fast_check.py holds the fast check to it)
     scene = _cluttered_scene()
     prep = prepare(scene)
     q = prep.robot.random_configurations(300, rng)
     traj = _traj(prep, q)
-    v = verify(traj, prep)
-    ex = verify(traj, prep, exhaustive=True)
+    v = verify_reference(traj, prep)
+    ex = verify_reference(traj, prep, exhaustive=True)
     assert ex.exact_queries == 300 * ex.n_pairs
     assert v.exact_queries < 0.5 * ex.exact_queries  # the bound prunes
     for a in ("clearance", *(f"{c}_clearance" for c in v.clearance_by_class)):
@@ -709,7 +711,7 @@ def test_winding_number_is_one_inside_and_zero_outside(
     pts = rng.uniform(-0.3, 0.3, size=(2000, 3))
     inside = mesh.contains(pts)
     assert 50 < inside.sum() < 1950
-    w = _winding_numbers(pts, mesh.vertices[mesh.faces])
+    w = winding_numbers(pts, mesh.vertices[mesh.faces])
     np.testing.assert_allclose(w[inside], 1.0, atol=1e-9)
     np.testing.assert_allclose(w[~inside], 0.0, atol=1e-9)
 
