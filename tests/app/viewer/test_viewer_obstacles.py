@@ -1,12 +1,14 @@
 """Obstacles in the app (a real ViserServer in process): the gizmo moves one (the path
-rides along with its work surface), add and delete, and a burst of drag events ends on
-the newest plan."""
+rides along with its work surface), so do its typed position, orientation and size, add
+(in free space in front of the robot) and delete, one gizmo at a time, and a burst of
+drag events ends on the newest plan."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from app.viewer import AppHandle
+from app.viewer import AppHandle, editing
 from ff3d import transforms as tf
 from ff3d.scene.geometry import _mesh_cached
 from tests.app.conftest import F32, drag, wait_until
@@ -96,3 +98,77 @@ def test_rapid_edits_end_on_the_newest_plan(app: AppHandle) -> None:
     # one drag, one undo step
     app.session.undo()
     np.testing.assert_allclose(app.session.scene.obstacle("flank").T_world_obstacle, T0)
+
+
+def test_position_orientation_and_size_are_typed_in_mm_and_deg(app: AppHandle) -> None:
+    c = app.app.controls.obstacles
+    c.obstacle.value = "ventilator"
+    o = app.session.scene.obstacle("ventilator")
+    assert c.position.visible and c.rotation.visible and c.cylinder.visible
+    assert not c.box.visible and not c.sphere.visible
+    np.testing.assert_allclose(c.position.value, 1e3 * o.T_world_obstacle[:3, 3], atol=0.05)
+    np.testing.assert_allclose(c.cylinder.value, 1e3 * np.array(o.size), atol=0.05)
+    # a new position, typed: it moves there (the rotation kept exactly) and re-plans
+    g = app.session.generation
+    x, y, z = c.position.value
+    c.position.value = (x + 100.0, y, z)
+    r = app.app.wait_drawn(g + 1)
+    T = r.scene.obstacle("ventilator").T_world_obstacle
+    np.testing.assert_allclose(T[:3, 3], 1e-3 * np.array([x + 100.0, y, z]), atol=1e-9)
+    np.testing.assert_array_equal(T[:3, :3], o.T_world_obstacle[:3, :3])
+    np.testing.assert_allclose(
+        app.app.view._drawn["ventilator"].handle.position, T[:3, 3], atol=F32
+    )
+    assert r.traj is not None
+    # an orientation typed in degrees
+    c.rotation.value = (90.0, 0.0, 30.0)
+    T = app.session.scene.obstacle("ventilator").T_world_obstacle
+    np.testing.assert_allclose(
+        T[:3, :3], tf.matrix_from_rpy(np.radians([90.0, 0.0, 30.0])), atol=1e-12
+    )
+    # a size typed in mm
+    c.cylinder.value = (120.0, 1500.0)
+    assert app.session.scene.obstacle("ventilator").size == pytest.approx((0.12, 1.5))
+    # a bad one is refused by its field, the scene and the input unchanged
+    before = app.session.scene
+    c.cylinder.value = (-5.0, 1500.0)
+    assert "obstacles[" in app.app.messages.markdown.content
+    assert "cylinder.radius: must be > 0 mm" in app.app.messages.markdown.content
+    assert app.session.scene is before
+    np.testing.assert_allclose(c.cylinder.value, (120.0, 1500.0))
+    # a box's three sizes
+    c.add_shape.value = "box"
+    assert c.box.visible and not c.cylinder.visible
+    c.box.value = (300.0, 100.0, 50.0)
+    assert app.session.scene.obstacles[-1].size == pytest.approx((0.3, 0.1, 0.05))
+
+
+def test_a_new_obstacle_appears_in_free_space_in_front_of_the_robot(app: AppHandle) -> None:
+    scene = app.session.scene
+    base, ahead = editing._in_front(scene)
+    for shape in ("box", "cylinder", "sphere"):
+        app.app.controls.obstacles.add_shape.value = shape
+        new = app.session.scene.obstacles[-1]
+        p = new.T_world_obstacle[:3, 3]
+        assert (p - base) @ ahead > 0.3  # in front of the robot
+        others = editing.SceneGeometry(
+            app.session.scene.replace(obstacles=app.session.scene.obstacles[:-1])
+        )
+        d, _, _ = others.obstacles.min_focal_sum(p, p)
+        r = editing._bounding_radius(new.shape, new.size)
+        assert 0.5 * d >= r + editing.DROP_CLEARANCE_M - 1e-9  # clear of every obstacle
+        assert not editing._inside_any(others, p)
+    r = app.app.wait_drawn()
+    assert r.traj is not None and r.traj.completed
+
+
+def test_only_the_selected_item_shows_a_gizmo(app: AppHandle) -> None:
+    view, c = app.app.view, app.app.controls
+    c.obstacles.obstacle.value = "flank"
+    assert view.obstacle_gizmo.visible and not view.waypoint_gizmo.visible
+    c.path.waypoint.value = "2"
+    assert view.waypoint_gizmo.visible and not view.obstacle_gizmo.visible
+    assert c.obstacles.obstacle.value == "(none)" and not c.obstacles.position.visible
+    c.obstacles.obstacle.value = "flank"
+    assert view.obstacle_gizmo.visible and not view.waypoint_gizmo.visible
+    assert c.path.waypoint.value == "(none)"

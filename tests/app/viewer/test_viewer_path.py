@@ -1,11 +1,15 @@
 """Path authoring in the app (a real ViserServer in process): clicks on the work surface
-add waypoints, the waypoint gizmo keeps them on it, insert, delete, clear and undo."""
+add waypoints, the waypoint gizmo keeps them on it, insert, delete, clear and undo; a
+spot out of the arm's reach is refused or marked with the reason, and the reachable part
+of the surface is shaded."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from app.viewer import AppHandle
+from app.viewer import AppHandle, palette
 from app.viewer.controls.path import NONE
 from tests.app.conftest import F32, click, drag, ray_to, wait_until
 
@@ -98,3 +102,50 @@ def test_insert_delete_clear_undo(app: AppHandle) -> None:
     c.insert.value = True
     assert "select a waypoint first" in app.app.messages.markdown.content
     assert actions.selected_waypoint is None
+
+
+def test_a_click_out_of_reach_is_refused_and_says_why(app: AppHandle) -> None:
+    scene, g = app.session.snapshot()
+    far = (1.40, 0.0, 3.0)  # on the ceiling, 1.4 m from the base's axis
+    click(app, *ray_to(far))
+    text = app.app.messages.markdown.content
+    assert "cannot reach (1400, 0, 3000) mm" in text and "out of reach by" in text
+    assert app.session.generation == g and app.session.scene is scene
+
+
+def test_a_waypoint_dragged_out_of_reach_is_marked_before_planning(app: AppHandle) -> None:
+    app.app.controls.path.waypoint.value = "3"
+    g = app.session.generation
+    drag(app, app.app.view.waypoint_gizmo, (1.40, 0.0, 3.0))
+    wait_until(lambda: app.session.generation > g, what="edit")
+    assert 2 in app.app.unreachable and "out of reach by" in app.app.unreachable[2]
+    assert 2 in app.app.view.out_of_reach  # labelled in the view
+    assert app.app.view.out_of_reach[2].text == "3: out of reach"
+    assert tuple(app.app.view.markers.batched_colors[2]) != tuple(palette.WAYPOINT)
+    r = app.app.wait_drawn()
+    texts = " ".join(t.content for t in app.app.controls.status.warning_texts)
+    assert "Waypoint 3 is out of the arm's reach" in texts
+    assert r.traj is None or r.traj.ik_failure is not None  # and the plan agrees
+
+
+def test_the_reachable_part_of_the_work_surface_is_shaded(app: AppHandle) -> None:
+    sample = app.app.reach_view.wait()
+    assert sample is not None and 0.05 < sample.fraction < 0.95
+    # every waypoint of the case is reachable, and the sample agrees around each
+    wps = np.array([w.point for w in app.session.scene.path.waypoints])
+    for p in wps:
+        near = np.linalg.norm(sample.points - p, axis=1) < 0.03
+        assert near.any() and sample.ok[near].mean() > 0.5
+    drawn = np.asarray(app.app.reach_view.cloud.points, dtype=np.float64)
+    assert len(drawn) == int(sample.ok.sum())
+    # moving the robot's base moves the shading (the reach follows what it depends on)
+    base = app.session.scene.robot.T_world_base.copy()
+    base[0, 3] += 0.5
+    app.session.edit(
+        lambda s: s.replace(robot=dataclasses.replace(s.robot, T_world_base=base)), "base"
+    )
+    moved = wait_until(
+        lambda: (s := app.app.reach_view.wait()) is not sample and s, what="new shading"
+    )
+    ok = moved.points[moved.ok]
+    assert ok[:, 0].mean() > sample.points[sample.ok][:, 0].mean() + 0.2
