@@ -65,6 +65,24 @@ def ray_available() -> bool:
 # Ray
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast on a ``HOST:PORT`` where nothing listens (Ray itself would retry for
+    minutes); ``auto`` and ``ray://`` addresses are left to Ray.
+
+    Raises:
+        ConnectionError: naming the address and why.
+    """
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise ConnectionError(f"nothing answers at {address} ({e.strerror or e})") from None
+
+
 class RayBackend:
     """Plans as Ray tasks, one CPU each; ``ray.init(num_cpus=cores)`` on this machine,
     or ``ray.init(address=...)`` to join a running cluster, whose nodes have ff3d
@@ -91,6 +109,7 @@ class RayBackend:
         if self._owns:
             kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
             if address:
+                check_reachable(address)
                 ray.init(address=address, **kw)
             else:
                 ray.init(num_cpus=num_cpus or os.cpu_count() or 1, **kw)
@@ -282,7 +301,8 @@ def make_backend(
     when the backend is not the one asked for.
 
     Raises:
-        RuntimeError: ``address`` is given and Ray is not installed.
+        RuntimeError: ``address`` is given and Ray is not installed, or Ray did not
+            start (the message says why).
     """
     if local_pool:
         return PoolBackend(cores, limits=limits), None
@@ -292,6 +312,11 @@ def make_backend(
         note = f"Ray is not installed ({RAY_HINT}): running on the local process pool"
         return PoolBackend(cores, limits=limits), note
     t0 = time.perf_counter()
-    backend = RayBackend(address, num_cpus=cores, limits=limits)
+    try:
+        backend = RayBackend(address, num_cpus=cores, limits=limits)
+    except Exception as e:  # no cluster at that address, no room for Ray's files...
+        where = f"cannot join the Ray cluster at {address}" if address else "Ray did not start"
+        hint = "" if address else " (--local-pool plans without it)"
+        raise RuntimeError(f"{where}: {type(e).__name__}: {e}{hint}") from None
     log.info("%s started in %.1f s", backend.label, time.perf_counter() - t0)
     return backend, None

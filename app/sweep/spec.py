@@ -330,16 +330,22 @@ def file_reader(sweep_file: Path) -> SceneReader:
     return read
 
 
-def _read_document(path: Path) -> Mapping[str, Any]:
-    """A scene file's document (YAML or JSON), not yet validated."""
+def _read_yaml(path: Path, error: Callable[[str, str, str], InputError]) -> Any:
+    """A YAML (or JSON) file's document; ``error`` (a :class:`SceneError` or
+    :class:`SweepError`, whose first argument is the field) when it cannot be read."""
     import yaml
 
     try:
-        doc = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except OSError as e:
-        raise SceneError("", f"cannot read: {e.strerror or e}", str(path)) from None
+        raise error("", f"cannot read: {e.strerror or e}", str(path)) from None
     except yaml.YAMLError as e:
-        raise SceneError("", f"not valid YAML or JSON: {e}", str(path)) from None
+        raise error("", f"not valid YAML or JSON: {e}", str(path)) from None
+
+
+def _read_document(path: Path) -> Mapping[str, Any]:
+    """A scene file's document, not yet validated."""
+    doc = _read_yaml(path, SceneError)
     if not isinstance(doc, Mapping):
         raise SceneError("", "not a scene document (expected a mapping)", str(path))
     return doc
@@ -351,13 +357,6 @@ def load_sweep(path: str | Path, *, max_plans: int = MAX_PLANS) -> Sweep:
     Raises:
         SweepError: the file cannot be read, or a field is wrong (named).
     """
-    import yaml
-
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as e:
-        raise SweepError("", f"cannot read: {e.strerror or e}", str(p)) from None
-    except yaml.YAMLError as e:
-        raise SweepError("", f"not valid YAML: {e}", str(p)) from None
+    doc = _read_yaml(p, SweepError)
     return sweep_from_dict(doc, file_reader(p), source=str(p), max_plans=max_plans)

@@ -61,6 +61,15 @@ def test_a_sweep_file_mistake_exits_2_naming_the_field(
     assert f"error: {sweep}: grid.stream.length: stream.length is called stream.length_m" in err
 
 
+def test_an_address_where_no_cluster_answers_exits_2(
+    scene_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = write_sweep(scene_dir, {"scenes": ["short.yaml"], "grid": {"planner.km": [1.0]}})
+    assert main(["sweep", str(sweep), "--address", "127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert "127.0.0.1:1" in err and "Traceback" not in err
+
+
 def test_ctrl_c_cancels_and_keeps_the_finished_rows(scene_dir: Path) -> None:
     sweep = write_sweep(
         scene_dir,
