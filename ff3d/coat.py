@@ -49,6 +49,8 @@ REFINE = 0.1
 SUBSTEP = 0.1
 #: A refined surface of more vertices than this is refused.
 MAX_VERTICES = 3_000_000
+#: The deposit runs in parallel from this many samples on.
+PARALLEL_SAMPLES = 4000
 #: ``auto`` spacing: the ideal raster's CV may be at most this fraction of the tolerance.
 AUTO_CV_OF_TOLERANCE = 0.1
 
@@ -97,13 +99,27 @@ def _profile_nb(model, X, Y, prm):  # pragma: no cover - compiled
         yb = Y * Y / (prm[1] * w)
         if yb >= 1.0:
             return 0.0
-        return prm[2] * w ** prm[3] * (1.0 - yb) ** prm[4]
+        return prm[2] * _power_nb(w, prm[3]) * _power_nb(1.0 - yb, prm[4])
     r2 = X * X + Y * Y
     if r2 >= prm[0]:
         return 0.0
     if model == 0:  # beta
-        return prm[1] * (1.0 - r2 / prm[0]) ** prm[2]
+        return prm[1] * _power_nb(1.0 - r2 / prm[0], prm[2])
     return prm[1] * math.exp(-r2 * prm[2])  # gaussian, cut at R
+
+
+@nb.njit(cache=True, inline="always")
+def _power_nb(x, e):  # pragma: no cover - compiled
+    """``x ** e`` for ``x`` in [0, 1]: by multiplications and one square root when ``e``
+    is a whole or half number up to 8 (the usual betas: 1.5, 2, 2.5...), else ``pow``."""
+    n2 = e * 2.0
+    if n2 == math.floor(n2) and 0.0 <= n2 <= 16.0:
+        k = int(n2)
+        out = math.sqrt(x) if k % 2 == 1 else 1.0
+        for _ in range(k // 2):
+            out *= x
+        return out
+    return x**e
 
 
 def profile(spray: SprayConfig, X: Any, Y: Any) -> FloatArray:
@@ -226,23 +242,30 @@ def _vertex_areas(V: FloatArray, F: NDArray[np.int64], share: FloatArray) -> Flo
 def _grid_mesh(
     layout: CoverageLayout, lo: FloatArray, hi: FloatArray, h: float
 ) -> tuple[FloatArray, NDArray[np.int64]]:
-    """A grid of right triangles over ``[lo, hi]`` (base coordinates) with legs
-    ``h``, cut to the patch's face: ``(uv (V, 2), faces (F, 3))``."""
-    n = np.maximum(np.ceil((hi - lo) / h).astype(np.int64), 1)
-    if (n[0] + 1) * (n[1] + 1) > MAX_VERTICES:
+    """A grid of equilateral triangles with sides ``h`` over ``[lo, hi]`` (base
+    coordinates; every other row shifted by half a side), cut to the patch's face:
+    ``(uv (V, 2), faces (F, 3))``, counter-clockwise."""
+    dy = h * math.sqrt(3) / 2
+    nx = max(1, math.ceil((hi[0] - lo[0]) / h)) + 1
+    ny = max(1, math.ceil((hi[1] - lo[1]) / dy))
+    if (nx + 1) * (ny + 1) > MAX_VERTICES:
         raise SceneError(
             "spray.width_m",
             f"the coat's map of this region with vertices {h:.4f} m apart (a tenth of the "
-            f"spray width) needs {(n[0] + 1) * (n[1] + 1)} vertices (at most {MAX_VERTICES})",
+            f"spray width) needs {(nx + 1) * (ny + 1)} vertices (at most {MAX_VERTICES})",
         )
-    p = lo[0] + (hi[0] - lo[0]) * np.arange(n[0] + 1) / n[0]
-    q = lo[1] + (hi[1] - lo[1]) * np.arange(n[1] + 1) / n[1]
-    P, Qg = np.meshgrid(p, q, indexing="ij")
-    uv = np.stack([P.ravel(), Qg.ravel()], axis=1)
-    idx = np.arange(len(uv)).reshape(n[0] + 1, n[1] + 1)
-    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
-    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    j, i = np.meshgrid(np.arange(ny + 1), np.arange(nx + 1), indexing="ij")
+    uv = np.stack([lo[0] + h * (i + 0.5 * (j % 2)), lo[1] + dy * j], axis=-1).reshape(-1, 2)
+    idx = np.arange(len(uv)).reshape(ny + 1, nx + 1)
+    a, b = idx[:-1, :-1], idx[:-1, 1:]  # row j: i, i + 1
+    c, d = idx[1:, :-1], idx[1:, 1:]  # row j + 1: i, i + 1
+    even = (np.arange(ny) % 2 == 0)[:, None] & np.ones((1, nx), dtype=bool)
+    faces = np.concatenate(
+        [
+            np.stack([a, b, c], -1)[even], np.stack([b, d, c], -1)[even],  # row j unshifted
+            np.stack([a, d, c], -1)[~even], np.stack([a, b, d], -1)[~even],  # row j shifted
+        ]
+    )  # fmt: skip
     clip = layout.patch.clip
     if clip is not None:
         inside = Region(polygons=(clip,), outline=(), area_m2=None).contains(uv)
@@ -293,7 +316,7 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
         V, F, N, in_face = _mesh_refined(layout, lo, hi, REFINE * W)
         uv = layout.patch.to2d(V)
     else:
-        uv, F = _grid_mesh(layout, lo, hi, REFINE * W / math.sqrt(2))
+        uv, F = _grid_mesh(layout, lo, hi, REFINE * W)
         V, N, _ = layout.patch.to3d(uv)
         in_face = layout.region.share(uv, F)
     area = _vertex_areas(V, F, np.ones(len(F)))
@@ -301,7 +324,7 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
     edges = np.concatenate(
         [V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 1]], V[F[:, 0]] - V[F[:, 2]]]
     )
-    cell = 0.25 * W
+    cell = 0.125 * W
     origin = V.min(axis=0) - 1e-9
     dims = np.floor((V.max(axis=0) - origin) / cell).astype(np.int64) + 1
     ijk = np.floor((V - origin) / cell).astype(np.int64)
@@ -321,61 +344,75 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
 # the deposit
 
 
+@nb.njit(cache=True)
+def _deposit_range(
+    k0, k1, row, verts, normals, grid, nozzle, u, ex, centre, radius, weight, model, L, reach2, prm
+):  # pragma: no cover - compiled
+    """Dry film (m) per vertex from samples ``k0`` to ``k1`` (excluded) added into
+    ``row`` (V,): ``rate · weight`` (see the module's docstring), over the vertices in
+    the grid cells within each sample's search radius of its centre (``reach2``: the
+    square of the model's support radius at the nominal standoff ``L``)."""
+    origin, cell, dims, start, items = grid
+    for k in range(k0, k1):
+        ux, uy, uz = u[k, 0], u[k, 1], u[k, 2]
+        xx, xy, xz = ex[k, 0], ex[k, 1], ex[k, 2]
+        yx, yy, yz = uy * xz - uz * xy, uz * xx - ux * xz, ux * xy - uy * xx
+        r = radius[k]
+        i0 = max(0, int((centre[k, 0] - r - origin[0]) / cell))
+        i1 = min(dims[0] - 1, int((centre[k, 0] + r - origin[0]) / cell))
+        j0 = max(0, int((centre[k, 1] - r - origin[1]) / cell))
+        j1 = min(dims[1] - 1, int((centre[k, 1] + r - origin[1]) / cell))
+        m0 = max(0, int((centre[k, 2] - r - origin[2]) / cell))
+        m1 = min(dims[2] - 1, int((centre[k, 2] + r - origin[2]) / cell))
+        cx, cy, cz = centre[k, 0] - origin[0], centre[k, 1] - origin[1], centre[k, 2] - origin[2]
+        for i in range(i0, i1 + 1):
+            gx = max(0.0, i * cell - cx, cx - (i + 1) * cell)
+            for j in range(j0, j1 + 1):
+                gy = max(0.0, j * cell - cy, cy - (j + 1) * cell)
+                for m in range(m0, m1 + 1):
+                    gz = max(0.0, m * cell - cz, cz - (m + 1) * cell)
+                    if gx * gx + gy * gy + gz * gz > r * r:  # the cell is out of reach
+                        continue
+                    cid = (i * dims[1] + j) * dims[2] + m
+                    for t in range(start[cid], start[cid + 1]):
+                        v = items[t]
+                        dx = verts[v, 0] - nozzle[k, 0]
+                        dy = verts[v, 1] - nozzle[k, 1]
+                        dz = verts[v, 2] - nozzle[k, 2]
+                        w = dx * ux + dy * uy + dz * uz  # d cos(alpha)
+                        if w <= 0.0:
+                            continue
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if L * L * (d2 - w * w) >= reach2 * w * w:  # r >= the support
+                            continue
+                        s = L / w
+                        X = s * (dx * xx + dy * xy + dz * xz)
+                        Y = s * (dx * yx + dy * yy + dz * yz)
+                        q = _profile_nb(model, X, Y, prm)
+                        if q <= 0.0:
+                            continue
+                        d = math.sqrt(d2)
+                        cos_t = -(dx * normals[v, 0] + dy * normals[v, 1] + dz * normals[v, 2]) / d
+                        if cos_t <= 0.0:
+                            continue
+                        cos_a = w / d
+                        row[v] += q * (L * L / d2) * cos_t / (cos_a * cos_a * cos_a) * weight[k]
+
+
 @nb.njit(cache=True, parallel=True)
-def _deposit_nb(
+def _deposit_parallel(
     verts, normals, grid, nozzle, u, ex, centre, radius, weight, model, L, reach2, prm, n_chunks
 ):  # pragma: no cover - compiled
-    """Dry film (m) per vertex from every sample: ``rate · weight`` summed (see the
-    module's docstring), over the vertices in the grid cells within each sample's
-    search radius of its centre (``reach2``: the square of the model's support radius
-    at the nominal standoff ``L``). Samples are split into ``n_chunks`` run in parallel,
+    """:func:`_deposit_range` over all samples in ``n_chunks`` chunks run in parallel,
     each into its own row, summed at the end (the same total whatever the threads)."""
-    origin, cell, dims, start, items = grid
     V = verts.shape[0]
     S = nozzle.shape[0]
     acc = np.zeros((n_chunks, V))
     for c in nb.prange(n_chunks):
-        for k in range(c * S // n_chunks, (c + 1) * S // n_chunks):
-            ux, uy, uz = u[k, 0], u[k, 1], u[k, 2]
-            xx, xy, xz = ex[k, 0], ex[k, 1], ex[k, 2]
-            yx, yy, yz = uy * xz - uz * xy, uz * xx - ux * xz, ux * xy - uy * xx
-            r = radius[k]
-            i0 = max(0, int((centre[k, 0] - r - origin[0]) / cell))
-            i1 = min(dims[0] - 1, int((centre[k, 0] + r - origin[0]) / cell))
-            j0 = max(0, int((centre[k, 1] - r - origin[1]) / cell))
-            j1 = min(dims[1] - 1, int((centre[k, 1] + r - origin[1]) / cell))
-            m0 = max(0, int((centre[k, 2] - r - origin[2]) / cell))
-            m1 = min(dims[2] - 1, int((centre[k, 2] + r - origin[2]) / cell))
-            for i in range(i0, i1 + 1):
-                for j in range(j0, j1 + 1):
-                    for m in range(m0, m1 + 1):
-                        cid = (i * dims[1] + j) * dims[2] + m
-                        for t in range(start[cid], start[cid + 1]):
-                            v = items[t]
-                            dx = verts[v, 0] - nozzle[k, 0]
-                            dy = verts[v, 1] - nozzle[k, 1]
-                            dz = verts[v, 2] - nozzle[k, 2]
-                            w = dx * ux + dy * uy + dz * uz  # d cos(alpha)
-                            if w <= 0.0:
-                                continue
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if L * L * (d2 - w * w) >= reach2 * w * w:  # r >= the support
-                                continue
-                            X = L * (dx * xx + dy * xy + dz * xz) / w
-                            Y = L * (dx * yx + dy * yy + dz * yz) / w
-                            q = _profile_nb(model, X, Y, prm)
-                            if q <= 0.0:
-                                continue
-                            d = math.sqrt(d2)
-                            cos_t = (
-                                -(dx * normals[v, 0] + dy * normals[v, 1] + dz * normals[v, 2]) / d
-                            )
-                            if cos_t <= 0.0:
-                                continue
-                            cos_a = w / d
-                            acc[c, v] += (
-                                q * (L * L / d2) * cos_t / (cos_a * cos_a * cos_a) * weight[k]
-                            )
+        _deposit_range(
+            c * S // n_chunks, (c + 1) * S // n_chunks, acc[c], verts, normals, grid, nozzle,
+            u, ex, centre, radius, weight, model, L, reach2, prm,
+        )  # fmt: skip
     out = np.zeros(V)
     for c in range(n_chunks):
         out += acc[c]
@@ -424,7 +461,7 @@ def samples(
     The search radius about the spot is where a cone tilted by ``tilt`` from the planned
     direction reaches on a plane, ``d sin(alpha) / cos(tilt + alpha)`` (alpha: the
     support's half angle; grazing cones capped at ten times ``d sin(alpha)``), a fifth
-    more on a ``curved`` surface, plus a tenth of the spray width."""
+    more on a ``curved`` surface, plus half the map's edge (a twentieth of the width)."""
     on = np.nonzero(np.asarray(spray_on[:-1], dtype=bool))[0]
     if len(on) == 0:
         z = np.zeros((0, 3))
@@ -452,25 +489,36 @@ def samples(
     alpha = math.atan(support_radius(spray) / stream_length_m)
     tilt = np.arccos(np.clip(np.einsum("ij,ij->i", u, R_planned[k, :, 2]), -1.0, 1.0))
     reach = d * math.sin(alpha) / np.maximum(np.cos(tilt + alpha), 0.1)
-    radius = (1.2 if curved else 1.0) * reach + REFINE * spray.width_m
+    radius = (1.2 if curved else 1.0) * reach + 0.5 * REFINE * spray.width_m
     return Samples(noz, u, ex, centre, radius, np.repeat(dt / parts, parts))
 
 
 def deposit(
-    surface: RefinedSurface, spray: SprayConfig, stream_length_m: float, s: Samples
+    surface: RefinedSurface,
+    spray: SprayConfig,
+    stream_length_m: float,
+    s: Samples,
+    *,
+    parallel: bool | None = None,
 ) -> FloatArray:
-    """Dry film thickness (m) per vertex of ``surface`` from the samples."""
+    """Dry film thickness (m) per vertex of ``surface`` from the samples: in parallel
+    over numba's threads when there are at least :data:`PARALLEL_SAMPLES` samples (a
+    shorter plan costs less than waking the threads; ``parallel`` True or False forces
+    the choice), one after another otherwise."""
     if len(s.weight) == 0:
         return np.zeros(len(surface.vertices))
     model, prm = model_params(spray)
     grid = (surface.origin, surface.cell, surface.dims, surface.start, surface.items)
-    chunks = max(1, min(nb.get_num_threads() * 4, len(s.weight)))
-    return np.asarray(
-        _deposit_nb(
-            surface.vertices, surface.normals, grid, s.nozzle, s.u, s.ex, s.centre, s.radius,
-            s.weight, model, float(stream_length_m), support_radius(spray) ** 2, prm, chunks,
-        )
+    args = (
+        surface.vertices, surface.normals, grid, s.nozzle, s.u, s.ex, s.centre, s.radius,
+        s.weight, model, float(stream_length_m), support_radius(spray) ** 2, prm,
     )  # fmt: skip
+    threads = nb.get_num_threads()
+    if threads > 1 and (len(s.weight) >= PARALLEL_SAMPLES if parallel is None else parallel):
+        return np.asarray(_deposit_parallel(*args, 4 * threads))
+    row = np.zeros(len(surface.vertices))
+    _deposit_range(0, len(s.weight), row, *args)
+    return row
 
 
 # ---------------------------------------------------------------------------------------
@@ -525,7 +573,7 @@ class Coat:
             "cv": std / mean if mean > 0 else None,
             "min_um": float(t.min()),
             "max_um": float(t.max()),
-            "within_tolerance_frac": float(w @ (np.abs(t - target) <= sp.tolerance * target) / W),
+            "within_tolerance_frac": min(1.0, float(w @ (np.abs(t - target) <= sp.tolerance * target) / W)),
             "uncovered_m2": self.region_area_m2 * float(w @ (t < 0.5 * target) / W),
             "region_area_m2": self.region_area_m2,
             "overspray_frac": 1.0 - in_region_m3 / self.sprayed_m3 if self.sprayed_m3 > 0 else None,

@@ -246,32 +246,44 @@ class Region:
         lo, hi = tri.min(axis=1), tri.max(axis=1)
         for c in corners:  # a corner of the region inside a triangle makes it a cut one
             cut |= (lo <= c).all(axis=1) & (c <= hi).all(axis=1)
+        polys = [[(float(x), float(y)) for x, y in P] for P in self.polygons]
         for f in np.nonzero(cut)[0]:
-            T = tri[f] if polygon_area(tri[f]) > 0 else tri[f][::-1]
-            whole = abs(polygon_area(T))
-            got = sum(abs(polygon_area(q)) for P in self.polygons if len(q := _clip(P, T)) >= 3)
+            T = [(float(x), float(y)) for x, y in tri[f]]
+            whole = _area(T)
+            if whole < 0:
+                T, whole = T[::-1], -whole
+            got = sum(abs(_area(_clip(P, T))) for P in polys)
             out[f] = min(1.0, got / whole) if whole > 0 else 0.0
         return out
 
 
-def _clip(P: FloatArray, T: FloatArray) -> FloatArray:
+Pt = tuple[float, float]
+
+
+def _area(P: list[Pt]) -> float:
+    """Signed area of a polygon of points (positive counter-clockwise)."""
+    return 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(P, P[1:] + P[:1]))
+
+
+def _clip(P: list[Pt], T: list[Pt]) -> list[Pt]:
     """Sutherland-Hodgman: the polygon ``P`` cut by the counter-clockwise triangle ``T``
     (a concave ``P`` may come out as one polygon joined along T's edges by seams of no
-    area, which leave its area right)."""
-    out = [p for p in P]
-    for a, b in zip(T, np.roll(T, -1, axis=0)):
+    area, which leave its area right). Plain floats: the polygons are small."""
+    out = P
+    for a, b in zip(T, T[1:] + T[:1]):
         if not out:
             break
+        ex, ey = b[0] - a[0], b[1] - a[1]
         pts, out = out, []
-        side = [_orient(a, b, p) >= 0 for p in pts]
+        side = [ex * (p[1] - a[1]) - ey * (p[0] - a[0]) for p in pts]
         for i, p in enumerate(pts):
-            q, sp, sq = pts[i - 1], side[i], side[i - 1]
-            if sp != sq:
-                dp, dq = _orient(a, b, p), _orient(a, b, q)
-                out.append(q + (p - q) * (dq / (dq - dp)))
-            if sp:
+            q, dp, dq = pts[i - 1], side[i], side[i - 1]
+            if (dp >= 0) != (dq >= 0):
+                f = dq / (dq - dp)
+                out.append((q[0] + (p[0] - q[0]) * f, q[1] + (p[1] - q[1]) * f))
+            if dp >= 0:
                 out.append(p)
-    return np.array(out).reshape(-1, 2)
+    return out
 
 
 def _in_polygon(P: FloatArray, pts: FloatArray, eps: float = 1e-9) -> NDArray[np.bool_]:

@@ -124,8 +124,11 @@ def plan_summary(traj: Trajectory) -> dict[str, Any]:
     return json_safe(summary)
 
 
-def plan_to_dict(traj: Trajectory) -> dict[str, Any]:
+def plan_to_dict(traj: Trajectory, *, coat_map: bool = True) -> dict[str, Any]:
     """The plan file ``ff3d-plan/1`` (docs/plan-format.md) as a JSON-safe dict.
+
+    A coverage plan has two more keys (:func:`coverage_keys`): ``spray_on`` (T,) and
+    the ``coat`` block, with its map unless ``coat_map`` is False.
 
     Shapes (T steps, F protected links, N waypoints, M path vertices): ``time`` (T,),
     ``joints`` (T, 6), ``spot``/``stream_dir``/``nozzle``/``moment`` (T, 3), ``cx`` and
@@ -151,7 +154,7 @@ def plan_to_dict(traj: Trajectory) -> dict[str, Any]:
     if traj.verification is not None:
         clearance = json_safe(np.asarray(traj.verification.clearance, dtype=np.float64).reshape(T))
 
-    return {
+    out: dict[str, Any] = {
         "format": PLAN_FORMAT,
         "scene": scene.name,
         "robot_urdf": _urdf_relative(scene),
@@ -179,6 +182,7 @@ def plan_to_dict(traj: Trajectory) -> dict[str, Any]:
         "clearance_m": clearance,
         "summary": plan_summary(traj),
     }
+    return out | coverage_keys(traj, coat_map=coat_map)
 
 
 def plan_json_bytes(traj: Trajectory) -> bytes:
@@ -197,13 +201,15 @@ def write_plan_json(traj: Trajectory, path: str | os.PathLike[str]) -> None:
 # CSV
 
 
-def joints_csv_header(field_names: Sequence[str]) -> list[str]:
-    """The CSV columns: ``time_s, j1..j6, spot_xyz, nozzle_xyz, dir_xyz, cx_<field>...``."""
+def joints_csv_header(field_names: Sequence[str], *, spray: bool = False) -> list[str]:
+    """The CSV columns: ``time_s, j1..j6, spot_xyz, nozzle_xyz, dir_xyz, cx_<field>...``
+    and, for a coverage plan (``spray``), ``spray_on`` (1 or 0) last."""
     return (
         ["time_s"]
         + [f"j{i}" for i in range(1, 7)]
         + [f"{what}_{a}" for what in ("spot", "nozzle", "dir") for a in "xyz"]
         + [f"cx_{name}" for name in field_names]
+        + (["spray_on"] if spray else [])
     )
 
 
@@ -213,8 +219,10 @@ def _cell(x: float) -> str:
 
 def joints_csv_bytes(traj: Trajectory) -> bytes:
     """The joints CSV: :func:`joints_csv_header`, then one row per step (SI: s, rad, m;
-    lines end in CRLF, UTF-8); a link without an obstacle leaves its ``cx`` empty."""
+    lines end in CRLF, UTF-8); a link without an obstacle leaves its ``cx`` empty; a
+    coverage plan's ``spray_on`` is 1 or 0."""
     T, F = traj.n_steps, len(traj.field_names)
+    spray = traj.path.coverage is not None
     cx = np.asarray(traj.cx, dtype=np.float64).reshape(T, F).copy()
     cx[np.asarray(traj.min_obstacle).reshape(T, F) < 0] = np.nan
     table = np.hstack(
@@ -226,10 +234,11 @@ def joints_csv_bytes(traj: Trajectory) -> bytes:
             np.asarray(traj.stream_dir).reshape(T, 3),
             cx,
         ]
+        + ([np.asarray(traj.spray_on, dtype=np.float64).reshape(T, 1)] if spray else [])
     )
     buf = io.StringIO(newline="")
     w = csv.writer(buf)
-    w.writerow(joints_csv_header(traj.field_names))
+    w.writerow(joints_csv_header(traj.field_names, spray=spray))
     for row in table:
         w.writerow([_cell(x) for x in row])
     return buf.getvalue().encode("utf-8")
@@ -294,6 +303,7 @@ def _summary_rows(s: Mapping[str, Any]) -> list[tuple[str, str]]:
         rows.append((f"max force {name}", _fmt(v)))
     for name, v in (s.get("min_clearance_by_class_m") or {}).items():
         rows.append((f"min clearance {name}", _fmt(v, "m")))
+    rows += coat_rows(s.get("coat") or {})
     for key, label in (
         ("collisions", "collisions"),
         ("joint_limit_violations", "joint limit violations"),
@@ -467,9 +477,15 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
         plans.append((compare, "--", off))
     verified = any(p.verification is not None for p, _, _ in plans)
     n_rows = 5 if verified else 4
-    fig = Figure(figsize=(11, 2.3 * n_rows + 1.0), dpi=100, layout="constrained")
+    coated = [(p, suffix) for p, _, suffix in plans if p.coat is not None]
+    map_h = 4.6 if coated else 0.0
+    fig = Figure(figsize=(11, 2.3 * n_rows + 1.0 + map_h), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
+    top: Any = fig
+    if coated:  # the thickness maps below the time plots
+        top, bottom = fig.subfigures(2, 1, height_ratios=[2.3 * n_rows + 1.0, map_h])
+        draw_coat_maps(bottom, coated)
+    axes = top.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
 
     ax = axes[0]
     for p, ls, suffix in plans:
@@ -545,7 +561,9 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
         ax.set_ylabel("exact clearance (mm)")
 
     for ax in axes:
-        for i, t in enumerate(_waypoint_times(traj)):
+        if traj.path.coverage is not None:
+            mark_spray_off(ax, traj)
+        for i, t in enumerate(_waypoint_times(traj) if traj.path.coverage is None else ()):
             ax.axvline(t, color="0.6", lw=0.8, ls=":")
             if ax is axes[0]:
                 ax.annotate(
@@ -567,6 +585,128 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
     title = "\n".join(textwrap.fill(line, 140) for line in _title(traj, compare).split("\n"))
     fig.suptitle(title, fontsize="medium")
     return fig
+
+
+# ---------------------------------------------------------------------------------------
+# the coat of a coverage plan
+
+
+def coverage_keys(traj: Trajectory, *, coat_map: bool = True) -> dict[str, Any]:
+    """A coverage plan's ``spray_on`` (T,) and ``coat`` block (docs/plan-format.md),
+    JSON-safe; nothing for a waypoint path."""
+    if traj.coat is None:
+        return {}
+    return {
+        "spray_on": [bool(x) for x in traj.spray_on],
+        "coat": json_safe(traj.coat.to_dict(with_map=coat_map)),
+    }
+
+
+#: (key, label, unit, scale) rows of the coat in :func:`summary_table`.
+_COAT_ROWS = (
+    ("mean_um", "coat mean", "µm", 1.0),
+    ("std_um", "coat std", "µm", 1.0),
+    ("cv", "coat CV", "%", 100.0),
+    ("min_um", "coat min", "µm", 1.0),
+    ("max_um", "coat max", "µm", 1.0),
+    ("within_tolerance_frac", "coat within tolerance", "%", 100.0),
+    ("uncovered_m2", "coat uncovered", "m²", 1.0),
+    ("region_area_m2", "coat region", "m²", 1.0),
+    ("overspray_frac", "coat overspray", "%", 100.0),
+    ("paint_l", "paint used", "L", 1.0),
+    ("m2_per_h", "area painted per hour", "m²/h", 1.0),
+    ("cycle_time_s", "cycle time", "s", 1.0),
+    ("spacing_m", "pass spacing", "m", 1.0),
+    ("passes", "passes", "", 1.0),
+)
+
+
+def coat_rows(coat: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """The coat block's rows of :func:`summary_table` (none for a waypoint path)."""
+    if not coat:
+        return []
+    rows = [("coat target", f"{coat['target_dry_um']:g} µm ± {coat['tolerance'] * 100:g} %")]
+    for key, label, unit, scale in _COAT_ROWS:
+        v = coat.get(key)
+        rows.append((label, _fmt(v * scale if isinstance(v, float) else v, unit)))
+    return rows
+
+
+def mark_spray_off(ax: Any, traj: Trajectory) -> None:
+    """Shade the time spans with the spray off (turn-arounds, gaps, transits)."""
+    off = ~np.asarray(traj.spray_on, dtype=bool)
+    if not off.any() or traj.n_steps < 2:
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
+    dt = traj.scene.planner.dt_s
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(a * dt, min(b, traj.n_steps - 1) * dt, color="0.85", lw=0, zorder=0)
+
+
+def _map_coordinates(patch: Any, uv: FloatArray) -> tuple[FloatArray, tuple[str, str]]:
+    """Where a map shows base coordinates ``uv`` (n, 2), and its axes' labels: a plane
+    whose axes lie along world axes in those world coordinates (a ceiling as on its
+    drawing, seen from above), another plane in its own (p, q), a cylinder's side as
+    arc and height."""
+    from ff3d.coverage import CylinderPatch
+
+    if isinstance(patch, CylinderPatch):
+        return uv, ("arc round the axis (m)", "along the axis (m)")
+    out, labels = np.array(uv, dtype=np.float64), []
+    for k, (e, name) in enumerate(((patch.e1, "p"), (patch.e2, "q"))):
+        i = int(np.argmax(np.abs(e)))
+        if abs(e[i]) > 1 - 1e-9:  # along world axis i: show that coordinate
+            out[:, k] = np.sign(e[i]) * (uv[:, k] + patch.origin @ e)
+            labels.append(f"{'xyz'[i]} (m)")
+        else:
+            labels.append(f"{name} (m)")
+    return out, (labels[0], labels[1])
+
+
+def draw_coat_maps(fig: Any, coated: Sequence[tuple[Trajectory, str]]) -> None:
+    """The dry film thickness on the refined surface, one map per plan side by side,
+    seen from the spray's side: the region outlined, the colour centred on the target
+    (blue thick, red thin), the tolerance band's edges as contours, and, for a plan
+    that was checked, the spots where it collided marked."""
+    axes = fig.subplots(1, len(coated), squeeze=False)[0]
+    for ax, (p, suffix) in zip(axes, coated):
+        coat, layout = p.coat, p.path.coverage
+        assert coat is not None and layout is not None
+        st = coat.statistics
+        patch = layout.patch
+        uv, (xl, yl) = _map_coordinates(patch, coat.surface.uv)
+        um = coat.dry_m * 1e6
+        target, tol = coat.spray.target_dry_um, coat.spray.tolerance
+        lo, hi = target * (1 - 2 * tol), target * (1 + 2 * tol)
+        F = coat.surface.faces
+        bare = (um[F] < 0.02 * target).all(axis=1)  # no paint: left out, the grey shows
+        ax.set_facecolor("0.9")
+        tpc = ax.tripcolor(
+            uv[:, 0], uv[:, 1], F, np.clip(um, lo, hi), mask=bare,
+            shading="gouraud", cmap="RdBu", vmin=lo, vmax=hi,
+        )  # fmt: skip
+        ax.tricontour(
+            uv[:, 0], uv[:, 1], F, um, levels=[target * (1 - tol), target * (1 + tol)],
+            colors="k", linewidths=0.6,
+        )  # fmt: skip
+        for loop in layout.region.outline:
+            ring, _ = _map_coordinates(patch, np.vstack([loop, loop[:1]]))
+            ax.plot(ring[:, 0], ring[:, 1], color="k", lw=1.4)
+        v = p.verification
+        if v is not None and np.any(v.colliding):
+            hit, _ = _map_coordinates(patch, patch.to2d(p.spot[np.asarray(v.colliding)]))
+            ax.plot(hit[:, 0], hit[:, 1], "x", color="m", ms=3, label="spot while colliding")
+            ax.legend(loc="upper right", fontsize="small")
+        ax.set_aspect("equal")
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        which = suffix.strip(" ()") or ("fields on" if p.scene.planner.fields else "fields off")
+        ax.set_title(
+            f"coat ({which}): mean {st['mean_um']:.0f} µm, CV {100 * (st['cv'] or 0):.1f} %, "
+            f"{100 * st['within_tolerance_frac']:.1f} % within {target:g} µm ± {100 * tol:g} %",
+            fontsize="small",
+        )
+        fig.colorbar(tpc, ax=ax, label="dry film (µm)", shrink=0.9, extend="both")
 
 
 # ---------------------------------------------------------------------------------------
@@ -655,10 +795,14 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
 __all__ = [
     "PLAN_FORMAT",
     "SUMMARY_KEYS",
+    "coat_rows",
+    "coverage_keys",
+    "draw_coat_maps",
     "field_force_magnitude",
     "joints_csv_bytes",
     "joints_csv_header",
     "json_safe",
+    "mark_spray_off",
     "plan_figure",
     "plan_figure_png",
     "plan_json_bytes",

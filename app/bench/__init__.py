@@ -7,6 +7,7 @@ writes the numbers as JSON (as kept in ``benchmarks/results/``).
 
 - :mod:`.engine`: the paper cases (plan, exact check, field against FCL), the
   kinematics, the scaling with the number of obstacle triangles;
+- :mod:`.coverage`: a coverage raster's generation, its coat, a 10,000-step deposit;
 - :mod:`.viewer`: the app (drag to plan drawn, bytes per tab, memory), run in a process
   of its own; :mod:`.driver` delivers its gizmo drags, :mod:`.chromium` opens its tabs;
 - :mod:`.rest`: the REST API over loopback HTTP;
@@ -55,6 +56,11 @@ def run(quick: bool = False) -> dict[str, Any]:
     result.update(bench_kinematics(repeats))
     print("bench: scaling ...", file=sys.stderr, flush=True)
     result["scaling"] = bench_scaling(max(3, repeats // 2), quick)
+    print("bench: coverage ...", file=sys.stderr, flush=True)
+    from app.bench.coverage import bench_coverage
+
+    result["coverage"] = bench_coverage(repeats)
+    result["coverage_long_deposit_ms"] = result["coverage"]["long_deposit_ms"]
     print("bench: app ...", file=sys.stderr, flush=True)
     app = bench_app(quick)
     result["app"] = app

@@ -13,6 +13,10 @@ def table(r: dict[str, Any]) -> str:
     lines += ["", _kinematics(r), ""]
     lines += _scaling(r["scaling"])
     lines.append("")
+    if "coverage" in r:
+        from app.bench.coverage import lines as coverage_lines
+
+        lines += [*coverage_lines(r["coverage"]), ""]
     lines += _app(r.get("app", {}))
     lines += _rest(r, r.get("rest", {}))
     lines += _sweep(r.get("sweep", {}))

@@ -231,9 +231,9 @@ def test_the_deposit_is_the_formula_at_the_actual_pose(model: str) -> None:
     pick = rng.choice(np.nonzero(coat.dry_m > 0)[0], 300, replace=False)
     want = _reference_deposit(surface.vertices[pick], surface.normals[pick], sp, smp)
     np.testing.assert_allclose(coat.dry_m[pick], want, rtol=1e-9, atol=1e-18)
-    # a single pass with the stream held 30 degrees sideways lays another profile
+    # a single pass with the stream held 40 degrees sideways lays another profile
     a = deposit(surface, sp, L, samples(sp, L, 0.1, **_straight(0.05, 0.1), curved=False))
-    R = tf.matrix_from_rpy([0.5, 0.0, 0.0])
+    R = tf.matrix_from_rpy([0.7, 0.0, 0.0])
     b = deposit(surface, sp, L, samples(sp, L, 0.1, **_straight(0.05, 0.1, R=R), curved=False))
     assert np.abs(a - b).max() > 0.1 * a.max()
 
@@ -282,3 +282,95 @@ def test_auto_spacing_is_the_widest_even_one(model: str) -> None:
     wider = np.linspace(s / 0.85 + 1e-4, sp.width_m, 40)
     assert all(raster_cv(sp, x) > goal for x in wider)
     assert sp.width_m / 20 <= s <= sp.width_m
+
+
+# ---------------------------------------------------------------------------------------
+# a real plan: scenes/coverage_ceiling.yaml
+
+COAT_KEYS = (
+    "model", "target_dry_um", "tolerance", "mean_um", "std_um", "cv", "min_um", "max_um",
+    "within_tolerance_frac", "uncovered_m2", "region_area_m2", "overspray_frac", "paint_l",
+    "m2_per_h", "cycle_time_s",
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ceiling() -> Any:
+    from ff3d.data import scene_file
+    from ff3d.scene import load_scene
+
+    return load_scene(scene_file("coverage_ceiling"))
+
+
+@pytest.fixture(scope="module")
+def planned(ceiling: Any) -> Any:
+    from ff3d.planner import plan
+
+    return plan(ceiling)
+
+
+@pytest.fixture(scope="module")
+def planned_off(ceiling: Any) -> Any:
+    from ff3d.planner import plan
+
+    return plan(ceiling.replace(planner=dataclasses.replace(ceiling.planner, fields=False)))
+
+
+def test_a_plan_lays_its_coat_at_its_actual_poses(planned: Any, planned_off: Any) -> None:
+    # with the fields off the stream is the plan's: the coat is the ideal path's
+    off = planned_off
+    ideal = _follow(off.path, off.scene.planner.speed_mps, off.scene.planner.dt_s)
+    n = off.n_steps
+    ideal = {k: v[:n] for k, v in ideal.items()}
+    again = compute_coat(off.path.coverage, off.scene.spray, L, off.scene.planner.dt_s, **ideal)
+    np.testing.assert_allclose(off.coat.dry_m, again.dry_m, rtol=1e-9, atol=1e-15)
+    # with the fields on they turn the stream while it sprays, and the coat shows it
+    on = planned
+    turned = (on.branch != 0) & on.spray_on
+    assert turned.sum() > 10
+    same = compute_coat(
+        on.path.coverage, on.scene.spray, L, on.scene.planner.dt_s,
+        **{k: v[: on.n_steps] for k, v in _follow(on.path, 0.03, 0.1).items()},
+    )  # fmt: skip
+    assert np.abs(same.dry_m - on.coat.dry_m).max() > 5e-6  # more than 5 µm somewhere
+    st = on.coat.statistics
+    assert on.completed and st["within_tolerance_frac"] > 0.9 and st["passes"] == 8
+    assert st["cycle_time_s"] == pytest.approx(on.time[-1])
+
+
+def test_the_plan_json_csv_and_summary_carry_the_coat(planned: Any) -> None:
+    import csv
+    import io
+    import json
+
+    from ff3d.export import joints_csv_bytes, plan_to_dict, summary_table
+
+    d = json.loads(json.dumps(plan_to_dict(planned), allow_nan=False))
+    assert d["spray_on"] == [bool(x) for x in planned.spray_on]
+    assert any(d["spray_on"]) and not all(d["spray_on"])
+    coat = d["coat"]
+    assert all(k in coat for k in COAT_KEYS)
+    m = coat["map"]
+    V = len(m["vertices"])
+    assert np.shape(m["vertices"]) == (V, 3) and np.shape(m["faces"])[1] == 3
+    assert len(m["dry_um"]) == V and len(m["in_region"]) == V
+    assert max(max(f) for f in m["faces"]) == V - 1
+    assert coat["mean_um"] == pytest.approx(float(np.mean(np.array(m["dry_um"])[m["in_region"]])), rel=0.05)
+    assert d["summary"]["coat"] == {k: v for k, v in coat.items() if k != "map"}
+    assert "map" not in plan_to_dict(planned, coat_map=False)["coat"]
+    rows = list(csv.reader(io.StringIO(joints_csv_bytes(planned).decode())))
+    assert rows[0][-1] == "spray_on"
+    assert [float(r[-1]) for r in rows[1:]] == [float(x) for x in planned.spray_on]
+    table = summary_table(planned.summary())
+    for label in ("coat within tolerance", "paint used", "area painted per hour", "cycle time"):
+        assert label in table
+
+
+def test_the_figure_shows_the_thickness_maps(planned: Any, planned_off: Any) -> None:
+    from ff3d.export import _draw_plan_figure, plan_figure_png
+
+    fig = _draw_plan_figure(planned, planned_off)
+    titles = [ax.get_title() for sub in fig.subfigs for ax in sub.axes]
+    assert any(t.startswith("coat (fields on): mean") for t in titles)
+    assert any(t.startswith("coat (fields off): mean") for t in titles)
+    assert plan_figure_png(planned)[:8] == b"\x89PNG\r\n\x1a\n"

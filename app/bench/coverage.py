@@ -1,0 +1,115 @@
+"""The coverage numbers for ``ff3d bench``: generating the raster of
+``scenes/coverage_ceiling.yaml``, the coat of its plan, and the deposit of a
+10,000-step plan of it (in parallel and one sample after another, side by side).
+
+Medians over repeated runs after a warm-up (so numba's compilation or cache load is not
+counted); nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numba as nb
+
+from app.bench.engine import median_time
+from ff3d import coat as coat_mod
+from ff3d.data import scene_file
+from ff3d.path import build_path
+from ff3d.planner import plan, prepare
+from ff3d.scene import SceneGeometry, load_scene
+
+SCENE = "coverage_ceiling"
+#: The deposit target: a plan of this many steps.
+LONG_STEPS = 10_000
+
+
+def _coat_from_scratch(traj: Any) -> Any:
+    """The plan's coat with nothing cached: the refined surface, the samples, the
+    deposit and the statistics (what an edit in the app costs)."""
+    traj.path.coverage.cache.clear()
+    c = coat_mod.compute_coat(
+        traj.path.coverage, traj.scene.spray, traj.scene.stream.length_m,
+        traj.scene.planner.dt_s, traj.spot, traj.nozzle, traj.R_stream, traj.R_planned,
+        traj.spray_on,
+    )  # fmt: skip
+    return c.statistics
+
+
+def _samples(traj: Any) -> Any:
+    return coat_mod.samples(
+        traj.scene.spray, traj.scene.stream.length_m, traj.scene.planner.dt_s, traj.spot,
+        traj.nozzle, traj.R_stream, traj.R_planned, traj.spray_on, curved=False,
+    )  # fmt: skip
+
+
+def bench_coverage(repeats: int) -> dict[str, Any]:
+    """Path generation, the coat of the scene's plan, and the long plan's deposit."""
+    scene = load_scene(scene_file(SCENE))
+    geometry = SceneGeometry(scene)
+    coat_mod._auto_spacing.cache_clear()
+    t = time.perf_counter()
+    coat_mod.auto_spacing(scene.spray)
+    auto_s = time.perf_counter() - t
+    path_s = median_time(lambda: build_path(scene.path, geometry), repeats)
+    traj = plan(scene, prepared=prepare(scene))
+    coat_s = median_time(lambda: _coat_from_scratch(traj), repeats)
+    surface = coat_mod.refined_surface(traj.path.coverage, scene.spray)
+    smp = _samples(traj)
+    L = scene.stream.length_m
+    deposit_s = median_time(lambda: coat_mod.deposit(surface, scene.spray, L, smp), repeats)
+    # the same scene planned with a shorter step: 10,000 steps of a real plan
+    dt = scene.planner.dt_s * traj.n_steps / LONG_STEPS
+    long_scene = scene.replace(planner=dataclasses.replace(scene.planner, dt_s=dt))
+    long = plan(long_scene, prepared=prepare(long_scene))
+    long_smp = _samples(long)
+    long_surface = coat_mod.refined_surface(long.path.coverage, scene.spray)
+
+    def long_deposit(parallel: bool) -> float:
+        return median_time(
+            lambda: coat_mod.deposit(long_surface, scene.spray, L, long_smp, parallel=parallel),
+            repeats,
+        )
+
+    par_s, ser_s = long_deposit(True), long_deposit(False)
+    st = traj.coat.statistics
+    return {
+        "scene": SCENE,
+        "steps": traj.n_steps,
+        "passes": st["passes"],
+        "path_length_m": traj.path.length_m,
+        "auto_spacing_ms": auto_s * 1e3,
+        "path_generation_ms": path_s * 1e3,
+        "map_vertices": len(surface.vertices),
+        "samples": len(smp.weight),
+        "coat_ms": coat_s * 1e3,
+        "deposit_ms": deposit_s * 1e3,
+        "long_steps": long.n_steps,
+        "long_samples": len(long_smp.weight),
+        "long_deposit_ms": par_s * 1e3,
+        "long_deposit_serial_ms": ser_s * 1e3,
+        "threads": nb.get_num_threads(),
+        "within_tolerance_frac": st["within_tolerance_frac"],
+    }
+
+
+def lines(c: dict[str, Any]) -> list[str]:
+    """The coverage rows of the printed table."""
+    if "error" in c:
+        return ["coverage: " + c["error"]]
+    return [
+        f"coverage ({c['scene']}, {c['passes']} passes, {c['path_length_m']:.2f} m, "
+        f"{c['steps']} steps): raster {c['path_generation_ms']:.1f} ms (auto spacing from "
+        f"the model {c['auto_spacing_ms']:.0f} ms, once per spray); coat "
+        f"{c['coat_ms']:.1f} ms on {c['map_vertices']:,d} map vertices (deposit alone "
+        f"{c['deposit_ms']:.1f} ms, {c['samples']} samples)",
+        f"  deposit of a {c['long_steps']:,d}-step plan ({c['long_samples']:,d} samples): "
+        f"{c['long_deposit_ms']:.1f} ms on {c['threads']} threads, "
+        f"{c['long_deposit_serial_ms']:.1f} ms on one (x"
+        f"{c['long_deposit_serial_ms'] / c['long_deposit_ms']:.2f}); target <= 50 ms",
+    ]
+
+
+__all__ = ["bench_coverage", "lines"]
