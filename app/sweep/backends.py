@@ -251,7 +251,8 @@ class PoolBackend:
 class ApiPoolBackend:
     """Plans in the REST API's own planning pool, in its batch lane (so that a sweep
     never makes a single ``POST /plan`` wait behind more than ``workers`` of its plans).
-    Running plans finish when the sweep is cancelled; queued ones do not start."""
+    Running plans finish when the sweep is cancelled; queued ones do not start, and none
+    starts once the pool is stopping (the server's shutdown cancels the sweep)."""
 
     retries_deaths = False
     ships_robot = False
@@ -263,7 +264,9 @@ class ApiPoolBackend:
         self._cancelled = cancelled
 
     def submit(self, task: PlanTask) -> Future[ItemResult]:
-        if not self.pool.batch_slot(self._cancelled):
+        if not self.pool.ready:  # the server is stopping: the sweep ends here
+            self._cancelled.set()
+        if self._cancelled.is_set() or not self.pool.batch_slot(self._cancelled):
             fut: Future[ItemResult] = Future()
             fut.cancel()
             fut.set_running_or_notify_cancel()
