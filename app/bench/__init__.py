@@ -61,10 +61,23 @@ def run(quick: bool = False) -> dict[str, Any]:
 
     result["coverage"] = bench_coverage(repeats)
     result["coverage_long_deposit_ms"] = result["coverage"]["long_deposit_ms"]
+    print("bench: long plans ...", file=sys.stderr, flush=True)
+    from app.bench.scale import bench_long_plan
+
+    result["long_plan"] = bench_long_plan(quick)
+    print("bench: command line ...", file=sys.stderr, flush=True)
+    from app.bench.startup import bench_startup
+
+    startup = bench_startup(quick)
+    result["startup"] = startup
+    result["cli_plan_wall_s"] = startup["cli_plan"]["median_s"]
+    result["cli_help_wall_s"] = startup["cli_help"]["median_s"]
+    result["first_plan_s"] = startup["first_plan"]["wall_s"]
     print("bench: app ...", file=sys.stderr, flush=True)
     app = bench_app(quick)
     result["app"] = app
     result["app_drag_to_plan_ms"] = app.get("drag_to_plan_ms")
+    result["app_drag_to_verified_ms"] = app.get("drag_to_verified_ms")
     print("bench: REST API ...", file=sys.stderr, flush=True)
     rest = measure_api(quick=quick)
     result["rest"] = rest

@@ -40,14 +40,16 @@ def median_time(fn: Callable[[], Any], repeats: int) -> float:
 
 
 def bench_case(name: str, repeats: int) -> dict[str, Any]:
-    """Steps, whole-plan time, time per step, exact-check time, and field vs FCL per step."""
-    from ff3d.verification import verify
+    """Steps, whole-plan time, time per step, the exact check (the compiled one and its
+    FCL twin, round one's check, side by side), and field vs FCL per step."""
+    from ff3d.verification import verify, verify_reference
 
     scene = load_scene(scene_file(name))
     prep = prepare(scene)
     traj = plan(scene, prepared=prep)
     plan_s = median_time(lambda: plan(scene, prepared=prep), repeats)
-    verify_s = median_time(lambda: verify(traj, prep), max(1, repeats // 2))
+    verify_s = median_time(lambda: verify(traj, prep), repeats)
+    reference_s = median_time(lambda: verify_reference(traj, prep), max(1, repeats // 3))
     field_s, fcl_s = field_vs_fcl(traj, prep, repeats)
     steps = traj.n_steps
     return {
@@ -55,6 +57,8 @@ def bench_case(name: str, repeats: int) -> dict[str, Any]:
         "plan_ms": plan_s * 1e3,
         "step_us_median": plan_s / steps * 1e6,
         "verify_ms": verify_s * 1e3,
+        "verify_ms_reference": reference_s * 1e3,
+        "verify_speedup": reference_s / verify_s,
         "plan_and_verify_ms": (plan_s + verify_s) * 1e3,
         "field_us_median": field_s * 1e6,
         "fcl_us_median": fcl_s * 1e6,

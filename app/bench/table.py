@@ -17,6 +17,14 @@ def table(r: dict[str, Any]) -> str:
         from app.bench.coverage import lines as coverage_lines
 
         lines += [*coverage_lines(r["coverage"]), ""]
+    if "long_plan" in r:
+        from app.bench.scale import lines as long_lines
+
+        lines += [*long_lines(r["long_plan"]), ""]
+    if "startup" in r:
+        from app.bench.startup import lines as startup_lines
+
+        lines += [*startup_lines(r["startup"]), ""]
     lines += _app(r.get("app", {}))
     lines += _rest(r, r.get("rest", {}))
     lines += _sweep(r.get("sweep", {}))
@@ -25,12 +33,14 @@ def table(r: dict[str, Any]) -> str:
 
 def _cases(r: dict[str, Any]) -> list[str]:
     lines = [
-        f"{'case':18} {'steps':>6} {'plan ms':>9} {'us/step':>8} {'x paper':>8} {'verify ms':>10} {'plan+verify':>12} {'field us':>9} {'FCL us':>9} {'FCL/field':>10}"
+        f"{'case':18} {'steps':>6} {'plan ms':>9} {'us/step':>8} {'x paper':>8} {'verify ms':>10} {'FCL twin ms':>12} {'plan+verify':>12} {'field us':>9} {'FCL us':>9} {'FCL/field':>10}"
     ]
     for name, c in r["cases"].items():
+        twin = c.get("verify_ms_reference")
+        twin_s = f"{twin:8.1f} x{twin / c['verify_ms']:<3.0f}" if twin else f"{'-':>12}"
         lines.append(
             f"{name:18} {c['steps']:6d} {c['plan_ms']:9.1f} {c['step_us_median']:8.1f} {PAPER_STEP_MS * 1e3 / c['step_us_median']:7.0f}x "
-            f"{c['verify_ms']:10.1f} {c['plan_and_verify_ms']:11.1f}  {c['field_us_median']:9.2f} {c['fcl_us_median']:9.1f} {c['fcl_us_median'] / c['field_us_median']:9.0f}x"
+            f"{c['verify_ms']:10.1f} {twin_s} {c['plan_and_verify_ms']:11.1f}  {c['field_us_median']:9.2f} {c['fcl_us_median']:9.1f} {c['fcl_us_median'] / c['field_us_median']:9.0f}x"
         )
     return lines
 
