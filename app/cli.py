@@ -7,6 +7,7 @@
     ff3d export-scene SCENE OUT.glb
     ff3d scenes
     ff3d check SCENE
+    ff3d robot URDF_OR_NAME [--tip LINK] [--package NAME=FOLDER ...]
     ff3d app [--scene SCENE] [--host 127.0.0.1] [--port 8080] [--state DIR] [--token T]
     ff3d api [--host 127.0.0.1] [--port 8000] [--state DIR] [--token T]
     ff3d serve [--host 127.0.0.1] [--api-port 8000] [--app-port 8080] [--scene SCENE]
@@ -153,6 +154,44 @@ def cmd_check(args: argparse.Namespace) -> int:
         f" path {prep.path.length_m:.3f} m on {scene.path.surface if scene.path else '-'}"
         f" ({n} steps of {scene.planner.dt_s:g} s)"
     )
+    return EXIT_OK
+
+
+def _robot_source(arg: str, packages: Sequence[str]) -> tuple[Path, object]:
+    """The URDF ``ff3d robot`` describes (a file named on the command line, or a robot
+    folder in ``robots/``) and where its meshes may be looked up."""
+    from ff3d.data import MeshSearch, list_robots, robot_urdf
+    from ff3d.errors import NotFound
+
+    p = Path(arg)
+    if not (p.is_file() or p.suffix.lower() == ".urdf" or "/" in arg):
+        if packages:
+            raise CLIError("--package: only for a URDF file named by its path")
+        try:
+            return robot_urdf(arg), None
+        except NotFound as e:
+            raise CLIError(f"{e} (robots: {', '.join(list_robots())})") from None
+    if not p.is_file():
+        raise CLIError(f"no such URDF file: {arg}")
+    folders = []
+    for item in packages:
+        name, eq, folder = item.partition("=")
+        if not eq or not name or not folder:
+            raise CLIError(f"--package {item!r}: expected NAME=FOLDER")
+        folders.append((name, Path(folder).resolve()))
+    p = p.resolve()
+    return p, MeshSearch(p.parent, Path(p.anchor), tuple(folders))
+
+
+def cmd_robot(args: argparse.Namespace) -> int:
+    """What ff3d makes of a URDF: chain, limits, speeds, IK, derived fields, reach."""
+    from app.robot_info import robot_text
+    from ff3d.arm import robot_report
+    from ff3d.robot import load_robot
+
+    path, search = _robot_source(args.robot, args.package)
+    robot = load_robot(path, tip_link=args.tip, search=search)  # type: ignore[arg-type]
+    print(robot_text(robot_report(robot), path))
     return EXIT_OK
 
 
@@ -318,6 +357,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate a scene file (and that its path can be planned)")
     p.add_argument("scene", metavar="SCENE", help=scene_help)
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser(
+        "robot", help="what ff3d makes of a URDF: chain, limits, IK (OPW or numeric), fields"
+    )
+    p.add_argument("robot", metavar="URDF_OR_NAME", help="a .urdf file, or a robot in robots/")
+    p.add_argument(
+        "--tip", metavar="LINK", help="the flange link (default: tool0, else the chain's end)"
+    )
+    p.add_argument(
+        "--package", metavar="NAME=FOLDER", action="append", default=[],
+        help="where package://NAME/... points (default: looked up from the URDF's folder up)",
+    )  # fmt: skip
+    p.set_defaults(func=cmd_robot)
 
     p = sub.add_parser("app", help="the browser app (viser)")
     p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")

@@ -140,6 +140,81 @@ def _invalid(e: InputError, ov: Overridden, named: str | None) -> InvalidScene:
     return InvalidScene(loc, f"{named}: {e.message}" if named_here else e.message)
 
 
+# ---------------------------------------------------------------------------------------
+# the request's robot
+
+#: The robot section's keys that belong to one arm: a request's robot replaces them all.
+_ARM_KEYS = ("urdf", "urdf_text", "urdf_path", "meshes", "packages", "tip", "home")
+
+
+def with_robot(doc: Mapping[str, Any], robot: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The scene document planned with the request's ``robot`` (a robot in ``robots/``
+    by name, or inline: the URDF's text and its meshes as base64): its keys replace the
+    scene's robot section; a different arm drops the scene's arm-specific keys and its
+    protected links (the new arm's are derived, by the names stream, forearm,
+    upper_arm)."""
+    if not robot:
+        return dict(doc)
+    section = dict(doc.get("robot") or {})
+    out = dict(doc)
+    if "urdf" in robot or "urdf_text" in robot:
+        section = {k: v for k, v in section.items() if k not in _ARM_KEYS}
+        out.pop("fields", None)
+    out["robot"] = {**section, **robot}
+    return out
+
+
+def _with_default_fields(doc: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
+    """``doc`` with its protected links written out when it lists none: per-link
+    overrides need their entries, and a robot other than the paper's derives its own
+    (a document the engine cannot read is left for it to say why)."""
+    from ff3d.scene import scene_from_dict, scene_to_dict
+
+    if "fields" in doc or not isinstance(doc.get("robot", {}), Mapping):
+        return doc
+    try:
+        robot_only = scene_from_dict({"name": "robot", "robot": doc.get("robot") or {}},
+                                     source=source, base_dir=base)  # fmt: skip
+    except InputError:
+        return doc
+    return {**doc, "fields": scene_to_dict(robot_only)["fields"]}
+
+
+def _robot_invalid(e: InputError, request: Mapping[str, Any]) -> InvalidScene | None:
+    """An engine error about a field the request's ``robot`` set, at that field."""
+    robot = request.get("robot") or {}
+    head, _, rest = e.field.partition(".")
+    key, _, name = rest.partition(".")  # a mesh's name may hold dots: robot.meshes.a.stl
+    if head != "robot" or key not in robot:
+        return None
+    return InvalidScene(["body", "robot", key, *([name] if name else [])], e.message)
+
+
+@functools.lru_cache(maxsize=256)
+def _mesh_faces(path: str) -> int:
+    import trimesh
+
+    return len(trimesh.load(path, force="mesh").faces)
+
+
+def _check_robot_faces(scene: Any, request: Mapping[str, Any], limits: PlanLimits) -> None:
+    """The robot's collision meshes count against the server's triangle limit too (the
+    exact check queries every one of them at every step)."""
+    from ff3d.arm import setup_robot
+
+    meshes = [s.mesh_path for s in setup_robot(scene.robot).collision if s.mesh_path]
+    n = sum(_mesh_faces(str(m)) for m in meshes)
+    if n > limits.max_mesh_faces:
+        where: Loc = (
+            ["body", "robot", "meshes"] if request.get("robot") else ["body", "scene", "robot"]
+        )
+        raise LimitExceeded(
+            where,
+            f"the robot's collision meshes have {n} triangles; this server plans with at "
+            f"most {limits.max_mesh_faces} (FF3D_API_MAX_MESH_FACES)",
+        )
+
+
 def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
     from app.api.schemas import plan_json
     from ff3d.data import scenes_dir
@@ -151,16 +226,21 @@ def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
         doc, source, base = read_named_scene(scene_arg)
     else:
         doc, source, base = scene_arg, "request", scenes_dir()
+    doc = with_robot(doc, request.get("robot"))
+    if (request.get("parameters") or {}).get("fields"):
+        doc = _with_default_fields(doc, source, base)
     doc, ov = apply_overrides(doc, request.get("waypoints"), request.get("parameters"))
     _check_waypoint_count(doc, ov, limits)
     try:
         scene = scene_from_dict(doc, source=source, base_dir=base)
         _check_mesh_faces(scene, limits)
+        _check_robot_faces(scene, request, limits)
         prep = prepare(scene)
         _check_steps(prep, ov, limits)
         traj = plan(scene, prepared=prep, verify=bool(request.get("verify", True)))
     except InputError as e:
-        raise _invalid(e, ov, source if isinstance(scene_arg, str) else None) from None
+        named = source if isinstance(scene_arg, str) else None
+        raise (_robot_invalid(e, request) or _invalid(e, ov, named)) from None
     return plan_json(traj, summary_only=bool(request.get("summary_only", False)))
 
 

@@ -99,12 +99,47 @@ def _depth(value: Any) -> int:
     return deepest
 
 
+class RobotRequest(_Request):
+    """The robot to plan with instead of the scene's: one in ``robots/`` by name (``GET
+    /robots``), or sent inline: the URDF's text and the mesh files it names (base64). A
+    different arm replaces the scene's arm, its home and its protected links (the new
+    arm's are derived); ``base``, ``tool``, ``tip`` and ``home``, if given, replace the
+    scene's. Checked as a scene file's robot section: no DTD or entity in the URDF, no
+    file read but the ones sent (``FF3D_API_MAX_BODY_BYTES`` caps the request; at most
+    256 files and 64 MiB decoded)."""
+
+    urdf: str | None = Field(None, description="a robot in robots/ (see GET /robots)")
+    urdf_text: str | None = Field(None, description="an inline URDF, as text")
+    urdf_path: str | None = Field(
+        None,
+        description="where the inline URDF sits among its meshes (default `robot.urdf`): "
+        "relative mesh names resolve from its folder, `package://NAME/REST` finds REST "
+        "from there upwards",
+    )
+    meshes: dict[str, str] | None = Field(
+        None, description="the inline URDF's files: relative path -> base64 (STL, DAE, OBJ, PLY)"
+    )
+    tip: str | None = Field(
+        None, description="the flange link (default tool0, else the chain's end)"
+    )
+    base: dict[str, Any] | None = Field(None, description="T_world_base: {xyz, rpy | wxyz}")
+    tool: dict[str, Any] | None = Field(None, description="T_flange_nozzle: {xyz, rpy | wxyz}")
+    home: list[float] | None = Field(
+        None, description="rad; default: derived at the first waypoint"
+    )
+
+    def as_section(self) -> dict[str, Any]:
+        """The keys given, as a scene file's robot section has them."""
+        return self.model_dump(exclude_none=True)
+
+
 class PlanRequest(_Request):
     """One plan: a scene, optional waypoint and parameter overrides, what to return."""
 
     scene: Annotated[Any, WithJsonSchema(_SCENE_SCHEMA)]
     waypoints: Annotated[list[Any] | None, WithJsonSchema(_WAYPOINTS_SCHEMA)] = None
     parameters: Parameters | None = None  # type: ignore[valid-type]  # generated
+    robot: RobotRequest | None = None
     summary_only: bool = Field(
         False, description="return only the summary, not the per-step arrays"
     )
@@ -139,6 +174,7 @@ class PlanRequest(_Request):
             "parameters": None
             if self.parameters is None
             else self.parameters.model_dump(exclude_none=True),
+            "robot": None if self.robot is None else self.robot.as_section(),
             "summary_only": self.summary_only,
             "verify": self.verify,
         }
@@ -326,6 +362,18 @@ class Health(BaseModel):
     limits: dict[str, int]
 
 
+class RobotIK(BaseModel):
+    """The inverse kinematics an arm gets: the closed form (an OPW arm) or the numeric IK."""
+
+    kind: Literal["opw", "numeric"]
+    opw: dict[str, float] | None = Field(
+        None, description="OPW parameters a1, a2, b, c1, c2, c3, c4 (m), for kind opw"
+    )
+    signs: list[int] | None = Field(None, description="per-joint sign corrections (opw)")
+    offsets_rad: list[float] | None = Field(None, description="per-joint zero offsets (opw)")
+    reason: str | None = Field(None, description="why the closed form does not fit (numeric)")
+
+
 class RobotInfo(BaseModel):
     name: str
     urdf: str = Field(description="relative to the data folder")
@@ -333,6 +381,9 @@ class RobotInfo(BaseModel):
     link_names: list[str]
     joint_limits_rad: list[tuple[float, float]]
     velocity_limits_rad_s: list[float | None]
+    ik: RobotIK
+    reach_m: float = Field(description="how far the flange gets from J1's axis")
+    warnings: list[str] = Field(description="e.g. a moving link without collision geometry")
 
 
 class RobotList(BaseModel):

@@ -26,7 +26,7 @@ from app.api.examples import (
     EXAMPLE_SCENES,
     response_example,
 )
-from app.api.schemas import Health, RobotInfo, RobotList, SceneInfo, SceneList
+from app.api.schemas import Health, RobotIK, RobotInfo, RobotList, SceneInfo, SceneList
 
 router = APIRouter(tags=["data"], responses=error_responses(ApiError))
 
@@ -93,7 +93,12 @@ async def scene(name: str) -> dict[str, Any]:
 
 
 def robot_list() -> RobotList:
+    """Each robot in ``robots/`` with its limits, the IK it gets (the closed form's OPW
+    parameters, or why the numeric IK), its reach and its warnings."""
+    from app.robot_info import ik_info
+    from ff3d.arm import geometry_warnings, reach_m
     from ff3d.data import data_root, list_robots, robot_urdf
+    from ff3d.ik import IKSolver
     from ff3d.robot import load_robot
 
     out = []
@@ -110,6 +115,9 @@ def robot_list() -> RobotList:
                 velocity_limits_rad_s=[
                     float(v) if math.isfinite(v) else None for v in r.velocity_limits
                 ],
+                ik=RobotIK(**ik_info(IKSolver(r))),
+                reach_m=reach_m(r),
+                warnings=geometry_warnings(r),
             )
         )
     return RobotList(robots=out)
