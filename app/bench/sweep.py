@@ -115,7 +115,21 @@ def measure_sweep(quick: bool = False) -> dict[str, Any]:
     }
 
 
-if __name__ == "__main__":
-    import sys
-
-    print(json.dumps(measure_sweep(quick="--quick" in sys.argv), indent=2))
+def report_lines(s: dict[str, Any]) -> list[str]:
+    """The sweep's lines of the bench table."""
+    if "error" in s:
+        return ["sweep: " + s["error"]]
+    p0 = s["projection"][0]
+    return [
+        f"sweep ({s['plans']} plans of {s['scene']}, verified; load average "
+        f"{s['load_average_1min']:.1f} on {s['cores']} cores): Ray local {s['ray_s']:.2f} s, "
+        f"one after another {s['sequential_s']:.2f} s: sweep_ray_speedup "
+        f"x{s['sweep_ray_speedup']:.2f} (target >= 1.8)",
+        f"  ray_task_overhead_ms {s['ray_task_overhead_ms']:.2f} ms per task (target <= 5); "
+        f"{s['ray_cpu_ms_per_plan']:.1f} ms of CPU per plan on Ray, "
+        f"{s['plan_ms_sequential']:.1f} ms one after another",
+        "  PROJECTION (computed from the per-task time above, not measured): plans/s on N "
+        f"machines of {s['cores']} cores: "
+        + ", ".join(f"{p['machines']}: {p['plans_per_s']:.0f}" for p in s["projection"])
+        + f" (one driver hands out at most {p0['driver_cap']:.0f} tasks/s)",
+    ]

@@ -103,19 +103,6 @@ def _rest(r: dict[str, Any], rest: dict[str, Any]) -> list[str]:
 def _sweep(s: dict[str, Any]) -> list[str]:
     if not s:
         return []
-    if "error" in s:
-        return ["sweep: " + s["error"]]
-    lines = [
-        f"sweep ({s['plans']} plans of {s['scene']}, verified; load average "
-        f"{s['load_average_1min']:.1f} on {s['cores']} cores): Ray local {s['ray_s']:.2f} s, "
-        f"one after another {s['sequential_s']:.2f} s: sweep_ray_speedup "
-        f"x{s['sweep_ray_speedup']:.2f} (target >= 1.8)",
-        f"  ray_task_overhead_ms {s['ray_task_overhead_ms']:.2f} ms per task (target <= 5); "
-        f"{s['ray_cpu_ms_per_plan']:.1f} ms of CPU per plan on Ray, "
-        f"{s['plan_ms_sequential']:.1f} ms one after another",
-        "  PROJECTION (computed from the per-task time above, not measured): plans/s on N "
-        f"machines of {s['cores']} cores: "
-        + ", ".join(f"{p['machines']}: {p['plans_per_s']:.0f}" for p in s["projection"])
-        + f" (one driver hands out at most {s['projection'][0]['driver_cap']:.0f} tasks/s)",
-    ]
-    return lines
+    from app.bench.sweep import report_lines
+
+    return report_lines(s)
