@@ -193,9 +193,10 @@ def test_a_clean_stop_interrupts_running_jobs(tmp_path: Path) -> None:
 def test_an_unknown_or_expired_job_names_the_rule(tmp_path: Path) -> None:
     settings = ApiSettings(workers=1, keep_jobs=1)
     with TestClient(create_api(settings, state_dir=tmp_path)) as c:
-        ids = [c.post("/jobs", json={"items": quick_items(1)}).json()["id"] for _ in range(2)]
-        for j in ids:
-            wait_finished(c, j)
+        ids = []
+        for _ in range(2):  # one after the other: the second's end drops the first
+            ids.append(c.post("/jobs", json={"items": quick_items(1)}).json()["id"])
+            wait_finished(c, ids[-1])
         r = c.get(f"/jobs/{ids[0]}")  # the older one made room
         assert r.status_code == 404
         msg = r.json()["detail"][0]["msg"]
