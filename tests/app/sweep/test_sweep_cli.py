@@ -122,3 +122,17 @@ def test_a_dead_pool_worker_is_retried_once_alone(
     assert "died twice (retried once)" in rows[0]["error"]
     assert (scene_dir / "attempt-0").read_text() == "xx"
     assert (scene_dir / "attempt-1").read_text() == "xx"
+
+
+def test_api_and_serve_take_ray(monkeypatch: pytest.MonkeyPatch) -> None:
+    from app.api.routers.sweeps import RAY_ENV
+    from app.cli import _ray_env, build_parser
+
+    monkeypatch.delenv(RAY_ENV, raising=False)
+    for command in ("api", "serve"):
+        args = build_parser().parse_args([command, "--ray", "10.0.0.5:6379"])
+        _ray_env(args)
+        assert os.environ[RAY_ENV] == "10.0.0.5:6379"
+        monkeypatch.delenv(RAY_ENV)
+    _ray_env(build_parser().parse_args(["api"]))
+    assert RAY_ENV not in os.environ  # default: the API's own pool
