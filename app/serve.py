@@ -15,6 +15,7 @@ worker processes, so neither server waits on the other.
 from __future__ import annotations
 
 import os
+import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,12 @@ from app.state import ServerFolder, lock_server_folder
 from app.viewer import AppHandle, start_app
 
 StatePath = str | os.PathLike[str] | None
+
+
+def browsable_host(host: str) -> str:
+    """The name to put in a link: this machine's name for "every address" (``0.0.0.0``,
+    ``::``, empty), else ``host`` as given."""
+    return socket.gethostname() if host.strip() in ("", "0.0.0.0", "::", "[::]") else host
 
 
 @dataclass
@@ -54,8 +61,9 @@ class GuardedApp:
 
     @property
     def url(self) -> str:
-        """What to open in a browser (with the token link, when there is one)."""
-        base = f"http://{self.host}:{self.port}/"
+        """What to open in a browser (with the token link, when there is one); on every
+        address (``0.0.0.0``), by this machine's name, which other machines can open."""
+        base = f"http://{browsable_host(self.host)}:{self.port}/"
         return base if self.token is None else f"{base}?token={self.token}"
 
     def stop(self) -> None:
@@ -164,7 +172,7 @@ def run_serve(
     try:
         _announce(app)
         print(
-            f"ff3d API: http://{host}:{api_port} (OpenAPI: /docs; jobs kept in "
+            f"ff3d API: http://{browsable_host(host)}:{api_port} (OpenAPI: /docs; jobs kept in "
             f"{Path(api_folder.path)})",
             flush=True,
         )

@@ -5,6 +5,7 @@ servers: uvicorn and viser on loopback, a real ``ff3d serve`` on 0.0.0.0 with a 
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -231,5 +232,5 @@ def test_serve_on_every_address_with_a_token(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert f"ff3d app: http://0.0.0.0:{app_port}/?token={TOKEN}" in out
+    assert f"ff3d app: http://{socket.gethostname()}:{app_port}/?token={TOKEN}" in out
     assert "Traceback" not in out and proc.returncode == 0
