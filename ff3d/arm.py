@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,8 +34,10 @@ from ff3d.data import robot_urdf
 from ff3d.errors import IKError
 from ff3d.ik import IKSolver, line_feet, zero_pose_axes
 from ff3d.robot import CollisionShape, Robot, load_robot, mesh_vertices
-from ff3d.scene.model import FieldConfig, RobotSetup, paper_fields
 from ff3d.transforms import FloatArray
+
+if TYPE_CHECKING:  # the scene package imports this module (its reader derives fields)
+    from ff3d.scene.model import FieldConfig, InlineRobot, RobotSetup, Scene
 
 #: Two joint axes this close to parallel (sin of their angle) count as parallel.
 PARALLEL_SIN = 1e-6
@@ -246,7 +249,7 @@ def setup_robot(setup: RobotSetup) -> Robot:
 
 
 #: The paper's arm: a scene with it and no ``fields`` gets the paper's three links.
-PAPER_ROBOT = RobotSetup().urdf
+PAPER_ROBOT = "denso_vs6556"
 
 
 def default_fields(setup: RobotSetup) -> tuple[FieldConfig, ...]:
@@ -254,6 +257,8 @@ def default_fields(setup: RobotSetup) -> tuple[FieldConfig, ...]:
     paper's three (section 4, with the forearm decision of docs/method-decisions.md),
     for any other arm the stream and the derived forearm and upper arm
     (:func:`protected_links`) with the paper's force-law values."""
+    from ff3d.scene.model import paper_fields
+
     paper = paper_fields()
     if setup.urdf == PAPER_ROBOT and setup.tip is None:
         return paper
@@ -263,6 +268,31 @@ def default_fields(setup: RobotSetup) -> tuple[FieldConfig, ...]:
         dataclasses.replace(law[d.name], link=d.link, p1=d.p1, p2=d.p2, transfer=d.transfer)
         for d in derived
     )
+
+
+def scene_with_robot(scene: Scene, urdf: str, inline: InlineRobot | None = None) -> Scene:
+    """``scene`` with another arm (``urdf`` a robot in ``robots/``, or the staged
+    reference of ``inline``) on the same base and tool: its protected links derived
+    (:func:`default_fields`; a link of the same name keeps its force-law parameters),
+    its home derived at the first waypoint.
+
+    Raises:
+        RobotModelError: the arm cannot be used.
+    """
+    from ff3d.scene.params import group
+
+    setup = dataclasses.replace(
+        scene.robot, urdf=urdf, urdf_file=None, packages=(), inline=inline, tip=None,
+        auto_home=True,
+    )  # fmt: skip
+    setup = dataclasses.replace(setup, home=mid_range(setup_robot(setup)))
+    law = [p.key for p in group("fields")]
+    old = {f.name: f for f in scene.fields}
+    fields = tuple(
+        dataclasses.replace(f, **{k: getattr(old[f.name], k) for k in law}) if f.name in old else f
+        for f in default_fields(setup)
+    )
+    return scene.replace(robot=setup, fields=fields)
 
 
 # ---------------------------------------------------------------------------------------
@@ -380,6 +410,7 @@ __all__ = [
     "protected_links",
     "reach_m",
     "robot_report",
+    "scene_with_robot",
     "setup_robot",
     "shape_points",
     "start_configuration",

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -624,3 +625,117 @@ def stage_inline_robot(
         raise RobotModelError(f"{source}: {e}") from None
     search = MeshSearch((folder / where).parent, folder)
     return stage_robot(_staged_urdf(root, search, source))
+
+
+# ---------------------------------------------------------------------------------------
+# an upload: a .zip of a package, or a .urdf and its mesh files
+
+
+@dataclass(frozen=True)
+class UploadedRobot:
+    """A robot put together from uploaded files.
+
+    Attributes:
+        name: the URDF's robot name.
+        urdf_text: the URDF.
+        urdf_path: where it sits among ``files``.
+        files: its mesh files by their path in the package.
+        missing: the mesh URIs no uploaded file provides yet (file names to upload).
+    """
+
+    name: str
+    urdf_text: str
+    urdf_path: str
+    files: dict[str, bytes]
+    missing: tuple[str, ...]
+
+
+def _unzip(name: str, data: bytes, budget: list[int]) -> dict[str, bytes]:
+    """A zip's files (no folders, no ``__MACOSX``), each name checked, within the byte
+    and file budget ``[files, bytes]`` (a zip bomb stops at the budget)."""
+    import zipfile
+
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(data))
+    except zipfile.BadZipFile:
+        raise RobotModelError(f"{name}: not a zip file") from None
+    out: dict[str, bytes] = {}
+    for info in archive.infolist():
+        if info.is_dir() or info.filename.startswith("__MACOSX/"):
+            continue
+        try:
+            path = checked_relative(info.filename)
+        except DataPathError as e:
+            raise RobotModelError(f"{name}: {e}") from None
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise RobotModelError(f"{name}: more than {MAX_INLINE_FILES} files")
+        with archive.open(info) as f:
+            content = f.read(budget[1] + 1)
+        budget[1] -= len(content)
+        if budget[1] < 0:
+            raise RobotModelError(f"{name}: more than {MAX_INLINE_BYTES // 2**20} MiB unpacked")
+        out[path] = content
+    return out
+
+
+def _placed(uri: str, urdf_path: str, loose: dict[str, bytes], files: dict[str, bytes]) -> bool:
+    """Whether ``uri`` names a file of the package; a loose upload of that file name is
+    put where the URI looks for it (``package://NAME/REST`` at REST, a relative name
+    beside the URDF)."""
+    top = Path(urdf_path).parent
+    if uri.startswith("package://"):
+        rest = uri.removeprefix("package://").partition("/")[2]
+        candidates = [(d / rest).as_posix() for d in [top, *top.parents]]
+        target = rest
+    else:
+        target = os.path.normpath((top / uri.removeprefix("file://")).as_posix())
+        candidates = [target]
+    if any(c in files for c in candidates):
+        return True
+    base = uri.rsplit("/", 1)[-1]
+    if base in loose and not target.startswith(".."):
+        files[target] = loose[base]
+        return True
+    return False
+
+
+def robot_from_upload(uploaded: Mapping[str, bytes]) -> UploadedRobot:
+    """The robot in uploaded files (name -> bytes): a ``.zip`` of the package folder, or
+    the ``.urdf`` and its mesh files uploaded one by one (then each mesh goes where the
+    URDF looks for it). ``missing`` says which meshes are still to come.
+
+    Raises:
+        RobotModelError: no URDF or several, a bad zip, too many or too large files.
+    """
+    budget = [MAX_INLINE_FILES, MAX_INLINE_BYTES]
+    packaged: dict[str, bytes] = {}
+    loose: dict[str, bytes] = {}
+    for name, data in uploaded.items():
+        if name.lower().endswith(".zip"):
+            packaged.update(_unzip(name, data, budget))
+        else:
+            loose[Path(name).name] = data
+    urdfs = sorted(n for n in [*packaged, *loose] if n.lower().endswith(".urdf"))
+    if not urdfs:
+        xacro = [n for n in [*packaged, *loose] if n.lower().endswith(".xacro")]
+        hint = " (convert the .xacro first: xacro robot.urdf.xacro > robot.urdf)" if xacro else ""
+        raise RobotModelError(f"no .urdf file in the upload{hint}")
+    if len(urdfs) > 1:
+        raise RobotModelError(
+            f"several .urdf files in the upload ({', '.join(urdfs)}); one robot at a time"
+        )
+    where = urdfs[0]
+    text_bytes = packaged.pop(where) if where in packaged else loose.pop(where)
+    try:
+        text = text_bytes.decode("utf-8")
+    except UnicodeDecodeError:
+        raise RobotModelError(f"{where}: not a text file (UTF-8)") from None
+    root = parse_urdf_xml(text_bytes, where)
+    uris = sorted({m.get("filename") or "" for _, m in _mesh_elements(root)})
+    if where in loose or not packaged:  # loose: below as many folders as "../" climbs
+        depth = max([u.count("../") for u in uris if not u.startswith("package://")] + [0])
+        where = "/".join(["urdf"] * depth + [where])
+    files = dict(packaged)
+    missing = tuple(u for u in uris if not _placed(u, where, loose, files))
+    return UploadedRobot(root.get("name", "robot"), text, where, files, missing)

@@ -54,6 +54,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         result["cases"][name] = bench_case(name, repeats)
     print("bench: kinematics ...", file=sys.stderr, flush=True)
     result.update(bench_kinematics(repeats))
+    print("bench: robots ...", file=sys.stderr, flush=True)
+    from app.bench.robots import bench_robots
+
+    result["robots"] = bench_robots(repeats)
     print("bench: scaling ...", file=sys.stderr, flush=True)
     result["scaling"] = bench_scaling(max(3, repeats // 2), quick)
     print("bench: coverage ...", file=sys.stderr, flush=True)

@@ -11,6 +11,10 @@ def table(r: dict[str, Any]) -> str:
     lines = ["ff3d bench" + (" (quick)" if r["quick"] else ""), ""]
     lines += _cases(r)
     lines += ["", _kinematics(r), ""]
+    if "robots" in r:
+        from app.bench.robots import table as robot_lines
+
+        lines += [*robot_lines(r["robots"]), ""]
     lines += _scaling(r["scaling"])
     lines.append("")
     if "coverage" in r:

@@ -432,6 +432,71 @@ class Actions:
     def show_robot(self, show: bool) -> None:
         self.drawing.set_robot_visible(show)
 
+    # -- the robot ---------------------------------------------------------------------
+    def _robot_said(self, scene: Scene, what: str) -> None:
+        """Tell the user which arm the scene has now and which IK it gets."""
+        from ff3d.arm import setup_robot
+        from ff3d.ik import IKSolver
+
+        robot = setup_robot(scene.robot)
+        kind = IKSolver(robot).describe().split(":")[0]
+        self.notify(f"{what} {robot.name!r}: {kind}; its protected links and start are derived.")
+
+    def pick_robot(self, name: str) -> int:
+        """The arm in ``robots/`` called ``name``, on the same base and tool; its
+        protected links derived (a link of the same name keeps its parameters), its
+        start derived at the first waypoint."""
+        from ff3d.arm import scene_with_robot
+        from ff3d.data import list_robots
+
+        if name not in list_robots():
+            raise NotFound(f"no robot {name!r} in robots/ (robots: {', '.join(list_robots())})")
+        if self.session.scene.robot.urdf == name:
+            return self.session.generation
+        gen = self._edit(lambda s: scene_with_robot(s, name), f"robot {name}")
+        self._robot_said(self.session.scene, "Robot")
+        return gen
+
+    def upload_robot(self, files: Any) -> int | None:
+        """An uploaded robot, from the files uploaded so far (name -> bytes): a ``.zip``
+        of the package folder, or the ``.urdf`` and its mesh files. None while meshes it
+        names are missing (the message says which); else the edit's generation. A bad
+        upload is refused with its reason and the scene stays as it was."""
+        from ff3d.arm import scene_with_robot
+        from ff3d.robot import robot_from_upload, stage_inline_robot
+        from ff3d.scene.model import InlineRobot
+
+        up = robot_from_upload(files)
+        if up.missing:
+            names = ", ".join(sorted({u.rsplit("/", 1)[-1] for u in up.missing}))
+            self.notify(
+                f"Robot {up.name!r}: {len(up.missing)} mesh file(s) still to upload "
+                f"({names}), or upload the package folder as one .zip."
+            )
+            return None
+        files_ = tuple(sorted(up.files.items()))
+        inline = InlineRobot(urdf_text=up.urdf_text, urdf_path=up.urdf_path, files=files_)
+        ref = stage_inline_robot(up.urdf_text, up.urdf_path, up.files, up.urdf_path)
+        gen = self._edit(lambda s: scene_with_robot(s, ref, inline), f"upload robot {up.name}")
+        self._robot_said(self.session.scene, "Uploaded robot")
+        return gen
+
+    def move_base(self, T_world_base: Any, serial: int = 0) -> int:
+        """The robot's base (the lift) to ``T_world_base`` (4, 4); the events of one drag
+        (``serial``) are one undo step."""
+        T = np.array(T_world_base, dtype=np.float64)
+        if T.shape != (4, 4) or not tf.is_rotation(T[:3, :3]) or not np.all(np.isfinite(T)):
+            raise SceneError("robot.base", "expected a finite rigid pose")
+        return self.session.edit(
+            lambda s: s.replace(robot=dataclasses.replace(s.robot, T_world_base=T)),
+            "move the robot's base",
+            coalesce=("base", serial),
+        )
+
+    def drag_base(self, pose: tuple[np.ndarray, np.ndarray], serial: int) -> None:
+        """A base gizmo event: the base to the gizmo's pose."""
+        self.move_base(tf.make_pose(tf.matrix_from_quat(pose[0]), pose[1]), serial)
+
     # -- export ------------------------------------------------------------------------
     def export(self, kind: str, client: Client = None) -> tuple[str, bytes]:
         """Export ``kind`` (:data:`~app.viewer.exports.EXPORTS`) of the newest plan and

@@ -241,3 +241,46 @@ def test_inline_robot_is_read_only_from_its_files(tmp_path) -> None:
     with pytest.raises(Escapes, match="not a staged robot"):
         robot_urdf("@../../etc")
     assert robot_urdf(stage_robot(b"<robot/>")).read_bytes() == b"<robot/>"
+
+
+def test_an_upload_of_loose_files_or_a_zip(tmp_path) -> None:
+    import io
+    import zipfile
+
+    from ff3d.robot import robot_from_upload
+
+    text = (PKG / "urdf" / "kr6r700sixx.urdf").read_text()
+    meshes = {p.name: p.read_bytes() for p in (PKG / "meshes").glob("*.stl")}
+    # the URDF and then its meshes by file name: each goes where the URDF looks
+    up = robot_from_upload({"kr6.urdf": text.encode()})
+    assert len(up.missing) == 7 and up.files == {}
+    up = robot_from_upload({"kr6.urdf": text.encode(), **meshes})
+    assert up.missing == () and set(up.files) == {f"meshes/{n}" for n in meshes}
+    r = load_robot(robot_urdf(stage_inline_robot(up.urdf_text, up.urdf_path, up.files, "u")))
+    assert {s.kind for s in r.collision} == {"mesh"}
+    # relative names that climb out of the URDF's folder: it is put below as many
+    relative = text.replace("package://kr6r700sixx_support/meshes/", "../meshes/")
+    up = robot_from_upload({"kr6.urdf": relative.encode(), **meshes})
+    assert up.urdf_path == "urdf/kr6.urdf" and up.missing == ()
+    stage_inline_robot(up.urdf_text, up.urdf_path, up.files, "u")
+    # a zip of the package folder keeps its layout
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr("pkg/urdf/kr6.urdf", text)
+        for n, b in meshes.items():
+            z.writestr(f"pkg/meshes/{n}", b)
+    up = robot_from_upload({"pkg.zip": buf.getvalue()})
+    assert up.urdf_path == "pkg/urdf/kr6.urdf" and up.missing == ()
+    for files, message in (
+        ({}, "no .urdf file in the upload"),
+        ({"robot.urdf.xacro": b"<robot/>"}, "convert the .xacro first"),
+        ({"a.urdf": b"<robot/>", "b.urdf": b"<robot/>"}, "several .urdf files"),
+        ({"x.zip": b"not a zip"}, "not a zip file"),
+    ):
+        with pytest.raises(RobotModelError, match=message):
+            robot_from_upload(files)
+    evil = io.BytesIO()
+    with zipfile.ZipFile(evil, "w") as z:
+        z.writestr("../../outside.urdf", "<robot/>")
+    with pytest.raises(RobotModelError, match="a relative name inside the robot"):
+        robot_from_upload({"evil.zip": evil.getvalue()})
