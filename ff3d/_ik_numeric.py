@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 
 from ff3d._ik_common import IK_JOINT_LIMIT, IK_OK, IK_UNREACHABLE, limit_violation, wrap_into_limits
-from ff3d.robot import _mul_into
+from ff3d.robot import _mul_into, joint_rotation_nb
 from ff3d.transforms import FloatArray
 
 #: A solution is reported only with its flange this close to the target (m, and rad).
@@ -96,17 +96,7 @@ def tip_pose_jacobian_nb(chain, q, T, J, tmp, Rj, origins, dirs):  # pragma: no 
         for r in range(3):
             origins[j, r] = tmp[r, 3]
             dirs[j, r] = tmp[r, 0] * x + tmp[r, 1] * y + tmp[r, 2] * z
-        c, s = math.cos(q[j]), math.sin(q[j])
-        C = 1.0 - c
-        Rj[0, 0] = c + x * x * C
-        Rj[0, 1] = x * y * C - z * s
-        Rj[0, 2] = x * z * C + y * s
-        Rj[1, 0] = y * x * C + z * s
-        Rj[1, 1] = c + y * y * C
-        Rj[1, 2] = y * z * C - x * s
-        Rj[2, 0] = z * x * C - y * s
-        Rj[2, 1] = z * y * C + x * s
-        Rj[2, 2] = c + z * z * C
+        joint_rotation_nb(x, y, z, q[j], Rj)
         _mul_into(tmp, Rj, T)
     for j in range(6):
         dx = T[0, 3] - origins[j, 0]
@@ -284,18 +274,6 @@ def _distance(a, b, weights):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def _target(T_root_world, T_world_tip, T_target):  # pragma: no cover - compiled
-    for r in range(4):
-        for c in range(4):
-            T_target[r, c] = (
-                T_root_world[r, 0] * T_world_tip[0, c]
-                + T_root_world[r, 1] * T_world_tip[1, c]
-                + T_root_world[r, 2] * T_world_tip[2, c]
-                + T_root_world[r, 3] * T_world_tip[3, c]
-            )
-
-
-@nb.njit(cache=True)
 def numeric_nearest_nb(
     num, lower, upper, weights, T_world_tip, q_prev, has_prev, q_out, info
 ):  # pragma: no cover
@@ -304,7 +282,7 @@ def numeric_nearest_nb(
     joint 1's point, reach bound)``; ``info`` as :func:`ff3d.ik.ik_all_nb`'s."""
     T_root_world, chain, seed_qs, rho = num[:4]
     T_target = np.empty((4, 4))
-    _target(T_root_world, T_world_tip, T_target)
+    _mul_into(T_root_world, T_world_tip, T_target)  # the target in the root frame
     q = np.empty(6)
     w = np.empty(6)
     info[0] = 0.0
@@ -389,7 +367,7 @@ def numeric_all_nb(num, lower, upper, T_world_tip, wrap_near, out):  # pragma: n
     wrapped into them) into ``out`` (rows); their number."""
     T_root_world, chain, seed_qs, rho = num[:4]
     T_target = np.empty((4, 4))
-    _target(T_root_world, T_world_tip, T_target)
+    _mul_into(T_root_world, T_world_tip, T_target)  # the target in the root frame
     q = np.empty(6)
     w = np.empty(6)
     count = 0

@@ -204,6 +204,23 @@ def _mul_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:  # pragma:
     out[3, 3] = 1.0
 
 
+@nb.njit(cache=True, inline="always")
+def joint_rotation_nb(x, y, z, angle, Rj):  # pragma: no cover - compiled
+    """The rotation by ``angle`` about the unit axis (x, y, z) into ``Rj``'s upper
+    (3, 3) (Rodrigues' formula)."""
+    c, s = math.cos(angle), math.sin(angle)
+    C = 1.0 - c
+    Rj[0, 0] = c + x * x * C
+    Rj[0, 1] = x * y * C - z * s
+    Rj[0, 2] = x * z * C + y * s
+    Rj[1, 0] = y * x * C + z * s
+    Rj[1, 1] = c + y * y * C
+    Rj[1, 2] = y * z * C - x * s
+    Rj[2, 0] = z * x * C - y * s
+    Rj[2, 1] = z * y * C + x * s
+    Rj[2, 2] = c + z * z * C
+
+
 @nb.njit(cache=True)
 def fk_chain_nb(kin, q, out):  # pragma: no cover - compiled
     """FK of one configuration into ``out`` (n_links, 4, 4); ``kin`` is
@@ -218,18 +235,7 @@ def fk_chain_nb(kin, q, out):  # pragma: no cover - compiled
         _mul_into(T, Ts_parent_joint[i], tmp)
         j = joint_of_link[i]
         if j >= 0:
-            x, y, z = axes[i, 0], axes[i, 1], axes[i, 2]
-            c, s = math.cos(q[j]), math.sin(q[j])
-            C = 1.0 - c
-            Rj[0, 0] = c + x * x * C
-            Rj[0, 1] = x * y * C - z * s
-            Rj[0, 2] = x * z * C + y * s
-            Rj[1, 0] = y * x * C + z * s
-            Rj[1, 1] = c + y * y * C
-            Rj[1, 2] = y * z * C - x * s
-            Rj[2, 0] = z * x * C - y * s
-            Rj[2, 1] = z * y * C + x * s
-            Rj[2, 2] = c + z * z * C
+            joint_rotation_nb(axes[i, 0], axes[i, 1], axes[i, 2], q[j], Rj)
             _mul_into(tmp, Rj, T)
         else:
             T[:, :] = tmp

@@ -194,7 +194,7 @@ def _robot_invalid(e: InputError, request: Mapping[str, Any]) -> InvalidScene | 
 def _mesh_faces(path: str) -> int:
     import trimesh
 
-    return len(trimesh.load(path, force="mesh").faces)
+    return len(getattr(trimesh.load(path, force="mesh"), "faces", ()))
 
 
 def _check_robot_faces(scene: Any, request: Mapping[str, Any], limits: PlanLimits) -> None:

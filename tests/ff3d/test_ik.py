@@ -47,25 +47,6 @@ def test_opw_parameters_derived_from_urdf(robot: Robot) -> None:
     assert p.wrist_reach_m + p.a1 == pytest.approx(0.653, abs=5e-4)  # data sheet reach
 
 
-def test_round_trip_10000_configurations(
-    robot: Robot, solver: IKSolver, rng: np.random.Generator
-) -> None:
-    Q = robot.random_configurations(10_000, rng)
-    flanges = robot.fk(Q)[:, -1]
-    worst_p = worst_r = 0.0
-    for q, T in zip(Q, flanges):
-        sols = solver.solve_all(T)
-        assert 1 <= len(sols) <= 8
-        assert np.all(sols >= robot.lower - 1e-12) and np.all(sols <= robot.upper + 1e-12)
-        F = robot.fk(sols)[:, -1]
-        worst_p = max(worst_p, float(np.abs(F[:, :3, 3] - T[:3, 3]).max()))
-        worst_r = max(worst_r, float(_angle_between(F[:, :3, :3], T[:3, :3]).max()))
-        # the configuration we started from is one of the solutions, modulo 2 pi
-        assert _wrapped_distance(sols, q).max(axis=1).min() < 1e-7
-    assert worst_p <= 1e-9
-    assert worst_r <= 1e-9
-
-
 def test_nearest_solution_is_the_previous_one(
     robot: Robot, solver: IKSolver, rng: np.random.Generator
 ) -> None:
@@ -211,7 +192,7 @@ def test_non_opw_arms_get_the_numeric_ik(tmp_path) -> None:
         '<child link="link6"/>\n    <origin xyz="0 0 0.08"',
         '<child link="link6"/>\n    <origin xyz="0.01 0 0.08"',
     )
-    with pytest.raises(NotOPWError, match="joint 6's axis misses the wrist centre by 10.000 mm"):
+    with pytest.raises(NotOPWError, match=r"joint 6's axis misses the wrist centre by 10\.000 mm"):
         opw_parameters(r)
     with pytest.raises(NotOPWError, match="wrist centre"):
         IKSolver(r, method="opw")

@@ -84,7 +84,7 @@ def _analytic_round_trip(r: Robot, rng: np.random.Generator) -> tuple[float, flo
     return worst_p, worst_r
 
 
-@pytest.mark.parametrize("name", sorted(PUBLISHED))
+@pytest.mark.parametrize("name", ["denso_vs6556", *sorted(PUBLISHED)])
 def test_analytic_round_trip_10000(name: str) -> None:
     r = load_robot(robot_urdf(name)).with_base_pose(
         tf.pose_from_xyz_rpy([0.3, -0.2, 1.1], [0.05, -0.1, 0.8])
