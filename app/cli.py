@@ -3,7 +3,7 @@
 ::
 
     ff3d plan SCENE [--out PLAN.json] [--csv JOINTS.csv] [--plot FIGURE.png]
-                    [--no-field | --compare] [--no-verify]
+                    [--no-field | --compare | --compare-modes] [--no-verify]
     ff3d export-scene SCENE OUT.glb
     ff3d scenes
     ff3d check SCENE
@@ -16,8 +16,10 @@
     ff3d sweep SWEEP.yaml [--out DIR] [--address ADDR] [--local-pool] [--cores N]
 
 SCENE is a scene file or the name of one in ``scenes/``. Exit codes: 0 done (a plan that
-completed, even with collisions, which are reported), 1 a plan stopped by an IK failure,
-2 bad input (the message names the file and field) or a missing component.
+completed, even with collisions, which are reported), 1 a plan stopped by an IK failure
+(``check``: a path the arm does not reach everywhere), 2 bad input (the message names the
+file and field) or a missing component. ``plan`` and ``check`` say which waypoints and
+stretches of the path are out of reach before planning (ff3d.reach).
 
 Imports are lazy: ``ff3d scenes`` and ``--help`` load no geometry or compiled code, and
 ``app``, ``api``, ``serve`` and ``bench`` import their modules only when run. The
@@ -40,8 +42,9 @@ from ff3d.data import list_scenes, scene_file
 from ff3d.errors import InputError, SceneError
 
 if TYPE_CHECKING:
+    from ff3d.reach import ReachReport
     from ff3d.scene import Scene
-    from ff3d.trajectory import Trajectory
+    from ff3d.trajectory import PreparedPlan, Trajectory
 
 EXIT_OK = 0
 EXIT_IK_FAILURE = 1
@@ -79,10 +82,19 @@ def read_scene(arg: str) -> Scene:
 # commands
 
 
-def _plan(scene: Scene, verify: bool) -> Trajectory:
+def _plan(scene: Scene, verify: bool, prepared: PreparedPlan | None = None) -> Trajectory:
     from ff3d.planner import plan
 
-    return plan(scene, verify=verify)
+    return plan(scene, verify=verify, prepared=prepared)
+
+
+def _reach(scene: Scene) -> tuple[PreparedPlan, ReachReport]:
+    """The scene prepared for planning and the reach of its path (ff3d.reach)."""
+    from ff3d.planner import prepare
+    from ff3d.reach import check_reach
+
+    prep = prepare(scene)
+    return prep, check_reach(prep)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -92,7 +104,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.no_field:
         scene = scene.replace(planner=dataclasses.replace(scene.planner, fields=False))
     verify = not args.no_verify
-    traj = _plan(scene, verify)
+    prep, reach = _reach(scene)
+    if not reach.ok:  # said before planning: where the plan will stop unless the fields help
+        print(_reach_header(scene, reach), file=sys.stderr)
+        for message in reach.messages():
+            print(f"  {message}", file=sys.stderr)
+    if args.compare_modes:
+        return _plan_modes(scene, args)
+    traj = _plan(scene, verify, prep)
     off = None
     if args.compare:
         off_scene = scene.replace(planner=dataclasses.replace(scene.planner, fields=False))
@@ -102,6 +121,28 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(export.summary_table(traj.summary()))
     else:
         print(export.summary_table(traj.summary(), compare=off.summary()))
+    return _outputs(args, traj, off)
+
+
+def _plan_modes(scene: Scene, args: argparse.Namespace) -> int:
+    """``--compare-modes``: the scene in the paper's mode, as its file says and damped
+    (ff3d.modes) side by side; the files are of the scene's own plan, the figure with
+    the last mode's dashed."""
+    from ff3d import export
+    from ff3d.modes import compare_modes
+
+    plans = compare_modes(scene, verify=not args.no_verify)
+    print(export.modes_table({name: t.summary() for name, t in plans.items()}))
+    own = plans.get("scene", plans["paper"])
+    other = list(plans.values())[-1]
+    return _outputs(args, own, other if other is not own else None)
+
+
+def _outputs(args: argparse.Namespace, traj: Trajectory, off: Trajectory | None) -> int:
+    """Write the plan's files, say what was written and how the plan ended; the exit
+    code."""
+    from ff3d import export
+
     try:
         if args.out:
             export.write_plan_json(traj, args.out)
@@ -143,18 +184,34 @@ def cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    """Validate the file, then build what planning needs (meshes, path, step count)."""
-    from ff3d.planner import prepare
-
+    """Validate the file, then build what planning needs (meshes, path, step count) and
+    check that the arm reaches every step of the path (exit 1 where it does not)."""
     scene = read_scene(args.scene)
-    prep = prepare(scene)
+    prep, reach = _reach(scene)
     n = prep.path.n_steps(scene.planner.speed_mps, scene.planner.dt_s)
     print(
         f"OK: {scene.name}: {len(scene.obstacles)} obstacles, {len(scene.fields)} protected links,"
         f" path {prep.path.length_m:.3f} m on {scene.path.surface if scene.path else '-'}"
         f" ({n} steps of {scene.planner.dt_s:g} s)"
     )
-    return EXIT_OK
+    if reach.ok:
+        print(
+            f"reach: every waypoint and every step in reach ({len(reach.s)} poses in"
+            f" {reach.compute_time_s * 1e3:.1f} ms)"
+        )
+        return EXIT_OK
+    print(_reach_header(scene, reach))
+    for message in reach.messages():
+        print(f"  {message}")
+    return EXIT_IK_FAILURE
+
+
+def _reach_header(scene: Scene, reach: ReachReport) -> str:
+    return (
+        f"warning: the arm does not reach {len(reach.issues)} part(s) of the path with the"
+        f" stream at its planned orientation and {scene.stream.length_m:g} m long"
+        f" ({len(reach.s)} poses checked in {reach.compute_time_s * 1e3:.1f} ms):"
+    )
 
 
 def _robot_source(arg: str, packages: Sequence[str]) -> tuple[Path, object]:
@@ -340,6 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--compare",
         action="store_true",
         help="also plan with the fields off: both summaries, overlaid (dashed) in the figure",
+    )
+    g.add_argument(
+        "--compare-modes",
+        action="store_true",
+        help="plan in the paper's mode, as the scene says and damped: the oscillation, "
+        "clearance, forces and joint speeds side by side",
     )
     p.add_argument(
         "--no-verify", action="store_true", help="skip the exact clearance check (verification)"

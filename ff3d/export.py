@@ -75,6 +75,17 @@ SUMMARY_KEYS = (
     "joint_limit_violations",
     "joint_speed_violations",
     "verify_time_s",
+    "prepare_s",
+    "plan_s",
+    "compile_s",
+    "verify_s",
+    "stream_ang_acc_rms_rad_s2",
+    "stream_ang_acc_max_rad_s2",
+    "stream_reversals",
+    "nozzle_speed_jitter_mps",
+    "stream_length_min_m",
+    "stream_length_max_m",
+    "joint_limit_steps",
 )
 
 PathOrBuffer = str | os.PathLike[str] | IO[bytes]
@@ -131,7 +142,8 @@ def plan_to_dict(traj: Trajectory, *, coat_map: bool = True) -> dict[str, Any]:
     the ``coat`` block, with its map unless ``coat_map`` is False.
 
     Shapes (T steps, F protected links, N waypoints, M path vertices): ``time`` (T,),
-    ``joints`` (T, 6), ``spot``/``stream_dir``/``nozzle``/``moment`` (T, 3), ``cx`` and
+    ``joints`` (T, 6), ``spot``/``stream_dir``/``nozzle``/``moment`` (T, 3),
+    ``stream_length`` (T,), ``cx`` and
     ``min_obstacle`` (T, F), ``force``/``min_point`` (T, F, 3), ``branch`` (T,),
     ``clearance_m`` (T,) or ``None``, ``path_waypoints`` (N, 3), ``path_polyline`` (M, 3).
     Where a link had no obstacle (``min_obstacle`` -1) its ``cx`` and ``min_point`` are
@@ -165,6 +177,7 @@ def plan_to_dict(traj: Trajectory, *, coat_map: bool = True) -> dict[str, Any]:
         "obstacle_names": list(traj.obstacle_names),
         "dt_s": float(scene.planner.dt_s),
         "stream_length_m": float(scene.stream.length_m),
+        "stream_length_range_m": [float(x) for x in scene.stream.length_range_m],
         "fields": bool(scene.planner.fields),
         "path_waypoints": json_safe(traj.path.waypoints),
         "path_polyline": json_safe(traj.path.points),
@@ -173,6 +186,7 @@ def plan_to_dict(traj: Trajectory, *, coat_map: bool = True) -> dict[str, Any]:
         "spot": json_safe(np.asarray(traj.spot).reshape(T, 3)),
         "stream_dir": json_safe(np.asarray(traj.stream_dir).reshape(T, 3)),
         "nozzle": json_safe(np.asarray(traj.nozzle).reshape(T, 3)),
+        "stream_length": json_safe(np.asarray(traj.lengths, dtype=np.float64).reshape(T)),
         "cx": cx,
         "force": json_safe(np.asarray(traj.force).reshape(T, F, 3)),
         "min_point": min_point,
@@ -292,6 +306,16 @@ _ROWS = (
     ("repulsive_steps", "repulsive steps", ""),
     ("min_clearance_m", "min clearance", "m"),
     ("verify_time_s", "verify time", "s"),
+    ("prepare_s", "prepare time", "s"),
+    ("plan_s", "plan time", "s"),
+    ("compile_s", "compile time", "s"),
+    ("stream_ang_acc_rms_rad_s2", "stream ang. accel. RMS", "rad/s²"),
+    ("stream_ang_acc_max_rad_s2", "stream ang. accel. max", "rad/s²"),
+    ("stream_reversals", "stream reversals", ""),
+    ("nozzle_speed_jitter_mps", "nozzle speed jitter", "m/s"),
+    ("stream_length_min_m", "stream length min", "m"),
+    ("stream_length_max_m", "stream length max", "m"),
+    ("joint_limit_steps", "joint-limit field steps", ""),
 )
 
 
@@ -372,6 +396,57 @@ def summary_table(
     return "\n".join([rule, *lines, rule, *details])
 
 
+#: The rows of :func:`modes_table`: what the moment modes, the joint-limit field and a
+#: variable stream change (labels of :func:`_summary_rows`; "max force" and "min
+#: clearance" stand for their rows per link and per body class).
+_MODE_LABELS = (
+    "completed",
+    "steps",
+    "stream ang. accel. RMS",
+    "stream ang. accel. max",
+    "stream reversals",
+    "nozzle speed jitter",
+    "nozzle speed max",
+    "max joint speed",
+    "min clearance",
+    "max force",
+    "joint-limit field steps",
+    "stream length min",
+    "stream length max",
+    "collisions",
+    "IK failures",
+)
+
+
+def modes_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
+    """Plan summaries side by side, one column each (the paper's mode and what goes past
+    it, :mod:`ff3d.modes`), on the rows the modes change; then the first column's RMS
+    angular acceleration over each other's, and each plan's IK failure."""
+    names = list(summaries)
+    cols = {n: dict(_summary_rows(s)) for n, s in summaries.items()}
+    first = cols[names[0]]
+    labels = [
+        lb for want in _MODE_LABELS for lb in first if lb == want or lb.startswith(want + " ")
+    ]
+    w0 = max(len(lb) for lb in labels)
+    ws = [max(len(n), *(len(cols[n].get(lb, "")) for lb in labels)) for n in names]
+    lines = [f"{'':<{w0}}  " + "  ".join(f"{n:>{w}}" for n, w in zip(names, ws))]
+    for lb in labels:
+        lines.append(f"{lb:<{w0}}  " + "  ".join(f"{cols[n].get(lb, ''):>{w}}" for n, w in zip(names, ws)))  # fmt: skip
+    rule = "-" * len(lines[0])
+    notes = []
+    key = "stream_ang_acc_rms_rad_s2"
+    base = summaries[names[0]].get(key)
+    for n in names[1:]:
+        other = summaries[n].get(key)
+        if base and other:
+            notes.append(f"stream ang. accel. RMS, {names[0]} / {n}: {base / other:.2f}x")
+    for n in names:
+        for f in summaries[n].get("ik_failures") or []:
+            notes.append(f"[{n}] IK failure: {f.get('message', f)}")
+    return "\n".join([rule, *lines, rule, *notes])
+
+
 # ---------------------------------------------------------------------------------------
 # the paper's figures
 
@@ -433,7 +508,10 @@ def plan_figure_png(traj: Trajectory, *, compare: Trajectory | None = None) -> b
 
     Panels against time (s): joint angles in degrees (Figs 5, 7, 10), end-effector
     (nozzle) speed (Figs 8, 11), the spot speed along the path, the force magnitude per
-    protected link and, when a plan was verified, the exact clearance. Waypoints are
+    protected link (and the joint-limit field's largest torque), the stream direction's
+    angular acceleration with its reversals (the oscillation measure), a variable
+    stream's length and, when a plan was verified, the exact clearance of each body
+    class (robot links, tool, stream, the stream on its own surface). Waypoints are
     marked by dotted lines numbered from 1 (the paper's points 1-4), an IK stop by a red
     line.
 
@@ -476,15 +554,17 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
         off = " (fields off)" if not compare.scene.planner.fields else " (compare)"
         plans.append((compare, "--", off))
     verified = any(p.verification is not None for p, _, _ in plans)
-    n_rows = 5 if verified else 4
+    variable = any(p.scene.stream.variable for p, _, _ in plans)
+    n_rows = 5 + int(variable) + int(verified)
     coated = [(p, suffix) for p, _, suffix in plans if p.coat is not None]
     map_h = 4.6 if coated else 0.0
     fig = Figure(figsize=(11, 2.3 * n_rows + 1.0 + map_h), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     top: Any = fig
     if coated:  # the thickness maps below the time plots
-        top, bottom = fig.subfigures(2, 1, height_ratios=[2.3 * n_rows + 1.0, map_h])
-        draw_coat_maps(bottom, coated)
+        subs: Any = fig.subfigures(2, 1, height_ratios=[2.3 * n_rows + 1.0, map_h])
+        top = subs[0]
+        draw_coat_maps(subs[1], coated)
     axes = top.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
 
     ax = axes[0]
@@ -528,37 +608,14 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
         tag = suffix if p.scene.planner.fields else suffix[:-1] + ", would act)"
         for f, name in enumerate(p.field_names):
             ax.plot(p.time, mag[:, f], ls, color=f"C{f}", lw=1.2, label=name + tag)
+    _draw_joint_limit_torque(ax, plans)
     ax.set_ylabel("force |F| (eq. 7)")
 
+    _draw_oscillation(axes[4], plans)
+    if variable:
+        _draw_stream_length(axes[5], plans)
     if verified:
-        ax = axes[4]
-        lows, highs = [], []
-        for p, ls, suffix in plans:
-            if p.verification is not None:
-                mm = np.asarray(p.verification.clearance, dtype=np.float64) * 1e3
-                mm = np.where(np.isfinite(mm), mm, np.nan)  # nothing measured at that step
-                ax.plot(p.time, mm, ls, color="C3", lw=1.2, label="clearance" + suffix)
-                if np.isfinite(mm).any():
-                    lows.append(float(np.nanmin(mm)))
-                    highs.append(float(np.nanmax(mm)))
-        ax.axhline(0.0, color="k", lw=0.8)
-        if lows:
-            # a deep penetration would flatten everything else: keep the view near zero
-            # (at most 5x the largest clearance below it) and say where the minimum is
-            top = max(max(highs), 1.0)
-            floor = -5.0 * top
-            low = min(lows)
-            if low < floor:
-                ax.set_ylim(floor, 1.1 * top)
-                ax.text(
-                    0.01,
-                    0.05,
-                    f"off scale: min {low:.1f} mm",
-                    transform=ax.transAxes,
-                    fontsize="small",
-                    color="C3",
-                )
-        ax.set_ylabel("exact clearance (mm)")
+        _draw_clearance(axes[-1], plans)
 
     for ax in axes:
         if traj.path.coverage is not None:
@@ -585,6 +642,80 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
     title = "\n".join(textwrap.fill(line, 140) for line in _title(traj, compare).split("\n"))
     fig.suptitle(title, fontsize="medium")
     return fig
+
+
+#: The clearance classes of :attr:`ff3d.trajectory.Verification.clearance_by_class`:
+#: their labels and colours in the figure.
+_CLEARANCE_CLASSES = {
+    "robot": ("robot links", "C3"),
+    "tool": ("tool", "C4"),
+    "stream": ("stream", "C0"),
+    "stream_surface": ("stream on its surface", "C7"),
+}
+
+
+def _draw_joint_limit_torque(ax: Any, plans: list) -> None:
+    """The joint-limit field's largest torque per step, where it acted."""
+    for p, ls, suffix in plans:
+        torque = p.joint_limit_torque
+        if torque is not None and np.any(torque != 0.0):
+            top = np.abs(np.asarray(torque)).max(axis=1)
+            ax.plot(p.time, top, ls, color="C5", lw=1.2, label="joint limits" + suffix)
+
+
+def _draw_oscillation(ax: Any, plans: list) -> None:
+    """The stream direction's angular acceleration (ff3d.oscillation), its reversals
+    while a field acts marked."""
+    for p, ls, suffix in plans:
+        osc = p.oscillation()
+        label = f"stream (RMS {osc.ang_acc_rms_rad_s2:.3f}, {osc.reversals} reversals)"
+        ax.plot(p.time, p.stream_angular_acceleration(), ls, color="C1", lw=1.0, label=label + suffix)  # fmt: skip
+        if osc.reversals:
+            t = p.time[osc.reversal_steps]
+            ax.plot(t, np.zeros(len(t)), "|", color="C3", ms=8)
+    ax.set_ylabel("angular accel. (rad/s²)")
+    ax.set_ylim(bottom=0.0)
+
+
+def _draw_stream_length(ax: Any, plans: list) -> None:
+    """A variable stream's length per step, its range dotted."""
+    for p, ls, suffix in plans:
+        ax.plot(p.time, p.lengths * 1e3, ls, color="C6", lw=1.2, label="stream length" + suffix)
+        if p.scene.stream.variable:
+            for x in p.scene.stream.length_range_m:
+                ax.axhline(x * 1e3, color="0.4", lw=0.8, ls=":")
+    ax.set_ylabel("stream length (mm)")
+
+
+def _draw_clearance(ax: Any, plans: list) -> None:
+    """The exact clearance of each body class (or the overall one of a check that has no
+    classes), off-scale depths marked."""
+    lows, highs = [], []
+    for p, ls, suffix in plans:
+        v = p.verification
+        if v is None:
+            continue
+        by_class = getattr(v, "clearance_by_class", None) or {"all": v.clearance}
+        for name, values in by_class.items():
+            label, colour = _CLEARANCE_CLASSES.get(name, ("clearance", "C3"))
+            mm = np.asarray(values, dtype=np.float64) * 1e3
+            mm = np.where(np.isfinite(mm), mm, np.nan)  # nothing measured at that step
+            if np.isfinite(mm).any():
+                ax.plot(p.time, mm, ls, color=colour, lw=1.2, label=label + suffix)
+                lows.append(float(np.nanmin(mm)))
+                highs.append(float(np.nanmax(mm)))
+    ax.axhline(0.0, color="k", lw=0.8)
+    if lows:
+        # a deep penetration would flatten everything else: keep the view near zero
+        # (at most 5x the largest clearance below it) and say where the minimum is
+        top = max(max(highs), 1.0)
+        floor = -5.0 * top
+        low = min(lows)
+        if low < floor:
+            ax.set_ylim(floor, 1.1 * top)
+            ax.text(0.01, 0.05, f"off scale: min {low:.1f} mm", transform=ax.transAxes,
+                    fontsize="small", color="C3")  # fmt: skip
+    ax.set_ylabel("exact clearance (mm)")
 
 
 # ---------------------------------------------------------------------------------------
@@ -803,6 +934,7 @@ __all__ = [
     "joints_csv_header",
     "json_safe",
     "mark_spray_off",
+    "modes_table",
     "plan_figure",
     "plan_figure_png",
     "plan_json_bytes",

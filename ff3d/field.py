@@ -18,6 +18,12 @@ Direction (eq. 8): from the obstacle point towards P1, pushing the link away.
 
 The step loop evaluates every protected link with :func:`field_force_nb`, over the
 per-field arrays of :func:`kernel_fields`.
+
+**The joint-limit field** (past the paper, docs/method-decisions.md): a joint within
+``margin`` (rad) of a limit feels a torque away from it, the same falling law with the
+limit as D_min and the margin's edge as D_max (``Kjl`` at the limit, ``Kjl/2`` at half the
+margin, 0 beyond): :func:`joint_limit_torque`. The step loop turns it into a moment on
+the stream (:mod:`ff3d._step`).
 """
 
 from __future__ import annotations
@@ -70,6 +76,33 @@ def force_magnitude_nb(cx, kf, kp, er):  # pragma: no cover - compiled
     x = (cx - kp) / er
     s = 1.0 / (1.0 + math.exp(10.0 * (x - 0.5)))
     return min(kf, max(0.0, kf * (s - _S1) / (_S0 - _S1)))
+
+
+def joint_limit_torque(
+    q: ArrayLike, lower: ArrayLike, upper: ArrayLike, margin: float, gain: float
+) -> FloatArray:
+    """The joint-limit field: ``(n,)`` torques for joints ``q`` (n,) with limits
+    ``lower``, ``upper`` (n,): ``+|T|`` near the lower limit, ``-|T|`` near the upper one,
+    ``|T| = force_magnitude(distance to the limit, gain, 0, margin)`` (rad, moment)."""
+    q, lo, hi = (np.asarray(a, dtype=np.float64) for a in (q, lower, upper))
+    down = force_magnitude(q - lo, gain, 0.0, margin)
+    up = force_magnitude(hi - q, gain, 0.0, margin)
+    return np.asarray(np.where(q - lo <= hi - q, down, -up))
+
+
+@nb.njit(cache=True)
+def joint_limit_torque_nb(q, lower, upper, margin, gain, out):  # pragma: no cover
+    """:func:`joint_limit_torque` into ``out``; returns whether any torque is not zero."""
+    active = False
+    for j in range(q.shape[0]):
+        d_lo, d_hi = q[j] - lower[j], upper[j] - q[j]
+        if d_lo <= d_hi:
+            out[j] = force_magnitude_nb(d_lo, gain, 0.0, margin)
+        else:
+            out[j] = -force_magnitude_nb(d_hi, gain, 0.0, margin)
+        if out[j] != 0.0:
+            active = True
+    return active
 
 
 def cx_of_points(points: ArrayLike, P1: ArrayLike, P2: ArrayLike) -> FloatArray:

@@ -19,32 +19,52 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 
 from ff3d import transforms as tf
-from ff3d._step import OUTPUTS, dynamics_args, new_outputs, run_steps_nb
+from ff3d._step import (
+    JACOBIAN_STEP_RAD,
+    OUTPUTS,
+    dynamics_args,
+    joint_limit_args,
+    new_outputs,
+    run_steps_nb,
+)
 from ff3d.arm import home_joints, setup_robot
 from ff3d.errors import IKError, PlanError, SceneError
-from ff3d.field import STREAM_LINK, force_magnitude, kernel_fields
+from ff3d.field import STREAM_LINK, force_magnitude, joint_limit_torque, kernel_fields
 from ff3d.geometry import triangles_min_focal_sum
 from ff3d.ik import IK_OK, IKSolver
 from ff3d.path import build_path
 from ff3d.scene import Scene, SceneGeometry
 from ff3d.stream import (
+    damped_update,
+    length_force,
+    length_push,
     repulsive_moment,
     select_moment,
     spring_moment,
     transferred_force,
+    update_length,
     update_orientation,
 )
 from ff3d.trajectory import IKFailure, PreparedPlan, Trajectory
 
 
+#: The compiled step loop, typed loosely (numba's dispatcher takes its arguments as given).
+_STEP_LOOP: Any = run_steps_nb
+
+
 def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan:
     """Load the robot, build the geometry and the path; clear errors for what cannot work."""
+    t0 = time.perf_counter()
     if scene.path is None:
         raise PlanError(f"scene {scene.name!r} has no path")
+    problem = scene.stream.problem()
+    if problem is not None:
+        raise SceneError(f"stream.{problem[0]}", problem[1], scene.source)
     robot = setup_robot(scene.robot)  # the URDF (or a staged copy), its tip, its base
     ik = IKSolver(robot)  # the closed form if the arm is OPW, else the numeric IK
     geometry = (
@@ -64,8 +84,9 @@ def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan
         dtype=np.int64,
     )
     return PreparedPlan(
-        scene=scene, robot=robot, ik=ik, geometry=geometry, path=path, field_link=links
-    )
+        scene=scene, robot=robot, ik=ik, geometry=geometry, path=path, field_link=links,
+        prepare_s=time.perf_counter() - t0,
+    )  # fmt: skip
 
 
 def _ik_failure(prep: PreparedPlan, step: int, error: IKError, s_k: float) -> IKFailure:
@@ -81,10 +102,18 @@ def _ik_failure(prep: PreparedPlan, step: int, error: IKError, s_k: float) -> IK
         step=step,
         time_s=step * dt,
         reason=error.reason,
-        message=f"step {step} (t={step * dt:.1f} s, {where}): {error}",
+        message=f"step {step} (t={step * dt:.1f} s, {where}): {error}{_hint(prep, error)}",
         waypoint=wp,
         segment=(i, i + 1),
     )
+
+
+def _hint(prep: PreparedPlan, error: IKError) -> str:
+    """What may help where the plan stopped at a joint limit: the joint-limit field."""
+    cfg = prep.scene.planner
+    if error.reason == "joint limit" and cfg.fields and cfg.joint_limit_gain == 0.0:
+        return " (planner.joint_limit_gain > 0 turns on the joint-limit field, which turns the stream to keep the joints off their limits)"  # fmt: skip
+    return ""
 
 
 def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = False) -> Trajectory:
@@ -94,37 +123,35 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
         scene: the problem (``scene.planner.fields`` False plans without force fields).
         prepared: reuse robot, geometry and path built by :func:`prepare`.
         verify: also run the exact FCL check (:func:`ff3d.verification.verify`).
+
+    The trajectory's times: ``prepare_s`` (:func:`prepare`, or the time ``prepared``
+    took), ``plan_s`` (the path's steps, the step loop and the trajectory) and ``compile_s``
+    (the step loop's first call in this process, which compiles it or loads it from
+    numba's cache; never part of ``plan_s``).
     """
-    t0 = time.perf_counter()
     prep = prepared if prepared is not None and prepared.scene is scene else prepare(scene)
+    t1 = time.perf_counter()
     cfg = scene.planner
     s, spots, R_plan = prep.path.steps(cfg.speed_mps, cfg.dt_s)
+    spots, R_plan = np.ascontiguousarray(spots), np.ascontiguousarray(R_plan)
+    args = _kernel_args(prep)
+    compile_s = _compile(args, spots, R_plan, len(scene.fields))
     T = len(s)
     outputs = new_outputs(T, len(scene.fields))
-    T_nozzle_flange = tf.invert(scene.robot.T_flange_nozzle)
-    done, status = run_steps_nb(
-        prep.robot.kernel_args(),
-        prep.ik.kernel_args(),
-        prep.geometry.obstacles.kernel_args(),
-        kernel_fields(scene.fields, prep.field_link),
-        dynamics_args(scene),
-        T_nozzle_flange,
-        np.ascontiguousarray(spots),
-        np.ascontiguousarray(R_plan),
-        np.asarray(prep.robot.home, dtype=np.float64),  # robot.home or derived
-        outputs,
-    )
+    done, status = _STEP_LOOP(*args[:-1], spots, R_plan, args[-1], outputs)
     out = dict(zip(OUTPUTS, outputs, strict=True))
     failure = None
     if status != IK_OK:
         R_fail = out["R"][done]
-        T_flange = (
-            tf.make_pose(R_fail, spots[done] - scene.stream.length_m * R_fail[:, 2])
-            @ T_nozzle_flange
-        )
+        nozzle = spots[done] - out["length"][done] * R_fail[:, 2]
+        T_flange = tf.make_pose(R_fail, nozzle) @ args[6]  # T_nozzle_flange
         error = prep.ik.error_for(status, T_flange, out["info"])
         failure = _ik_failure(prep, done, error, float(s[done]))
-    traj = _trajectory(prep, s, spots, R_plan, out, done, T, time.perf_counter() - t0, failure)
+    traj = _trajectory(prep, s, spots, R_plan, out, done, T, failure)
+    traj.prepare_s = prep.prepare_s
+    traj.compile_s = compile_s
+    traj.plan_s = time.perf_counter() - t1 - compile_s
+    traj.compute_time_s = traj.prepare_s + traj.plan_s
     if verify:
         from ff3d.verification import verify as run_verify
 
@@ -132,8 +159,35 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
     return traj
 
 
+def _kernel_args(prep: PreparedPlan) -> tuple:
+    """:func:`ff3d._step.run_steps_nb`'s arguments but the steps and the outputs, the
+    home joints last: ``(chain, IK, obstacles, fields, dynamics, joint limits,
+    T_nozzle_flange, q_home)``."""
+    scene = prep.scene
+    return (
+        prep.robot.kernel_args(),
+        prep.ik.kernel_args(),
+        prep.geometry.obstacles.kernel_args(),
+        kernel_fields(scene.fields, prep.field_link),
+        dynamics_args(scene),
+        joint_limit_args(scene, prep.robot),
+        tf.invert(scene.robot.T_flange_nozzle),
+        np.asarray(prep.robot.home, dtype=np.float64),  # robot.home or derived
+    )
+
+
+def _compile(args: tuple, spots: np.ndarray, R_plan: np.ndarray, F: int) -> float:
+    """Run the step loop on the first step alone; the seconds it took if that compiled
+    it (or loaded it from numba's cache) for these argument types, else 0."""
+    before = len(_STEP_LOOP.overloads)
+    t = time.perf_counter()
+    _STEP_LOOP(*args[:-1], spots[:1], R_plan[:1], args[-1], new_outputs(1, F))
+    elapsed = time.perf_counter() - t
+    return elapsed if len(_STEP_LOOP.overloads) > before else 0.0
+
+
 def _trajectory(
-    prep: PreparedPlan, s, spots, R_plan, out, done: int, planned: int, elapsed: float, failure
+    prep: PreparedPlan, s, spots, R_plan, out, done: int, planned: int, failure
 ) -> Trajectory:
     n = done
     return Trajectory(
@@ -157,80 +211,148 @@ def _trajectory(
         moment=out["moment"][:n],
         branch=out["branch"][:n],
         planned_steps=planned,
-        compute_time_s=elapsed,
+        compute_time_s=0.0,
         ik_failure=failure,
+        stream_length=out["length"][:n],
+        joint_limit_torque=out["jl_torque"][:n],
+        joint_limit_moment=out["jl_moment"][:n],
     )
 
 
 def plan_reference(scene: Scene, *, max_steps: int | None = None) -> Trajectory:
     """The same algorithm as :func:`plan`, step by step in plain Python and numpy: forces
-    by brute force over every triangle, moments and updates with scipy rotations. Slow;
-    it exists so the tests can hold the compiled loop to it."""
+    by brute force over every triangle, moments and updates with scipy rotations, every
+    moment mode, the variable stream and the joint-limit field. Slow; it exists so the
+    tests can hold the compiled loop to it."""
     t0 = time.perf_counter()
     prep = prepare(scene)
-    cfg = scene.planner
+    cfg, st = scene.planner, scene.stream
     s, spots, R_plan = prep.path.steps(cfg.speed_mps, cfg.dt_s)
     T = len(s) if max_steps is None else min(len(s), max_steps)
-    F = len(scene.fields)
     obs = prep.geometry.obstacles
     world_tris = [obs.world_triangles(i) for i in range(len(obs))]
     T_nozzle_flange = tf.invert(scene.robot.T_flange_nozzle)
-    out = dict(zip(OUTPUTS, new_outputs(T, F), strict=True))
+    lower, upper, jl_margin, jl_gain = joint_limit_args(scene, prep.robot)
+    out = dict(zip(OUTPUTS, new_outputs(T, len(scene.fields)), strict=True))
     q = np.asarray(prep.robot.home, dtype=np.float64)
-    R = R_plan[0]
-    M = np.zeros(3)
-    prev_p1 = np.zeros((F, 3))
-    failure = None
-    done = T
+    R, M, omega = R_plan[0], np.zeros(3), np.zeros(3)
+    length, rate, f_length = st.length_m, 0.0, 0.0
+    prev_p1 = np.zeros((len(scene.fields), 3))
+    failure, done = None, T
     for k in range(T):
         if k > 0:
-            R = update_orientation(R, M, cfg.km, cfg.dt_s, R_plan[k] @ R_plan[k - 1].T)
-        nozzle = spots[k] - scene.stream.length_m * R[:, 2]
-        T_flange = tf.make_pose(R, nozzle) @ T_nozzle_flange
-        try:
-            q = prep.ik.solve(T_flange, q_prev=q)
-        except IKError as e:
-            failure = _ik_failure(prep, k, e, float(s[k]))
-            done = k
-            break
-        Ts = prep.robot.fk(q)
-        forces = []
-        for f, fc in enumerate(scene.fields):
-            if fc.link == "stream":
-                P1, P2 = nozzle, spots[k] - scene.stream.spot_margin_m * R[:, 2]
+            dR = R_plan[k] @ R_plan[k - 1].T
+            if cfg.moment_mode == "damped":
+                R, omega = damped_update(R, omega, M, cfg.km, cfg.kd, cfg.dt_s, dR)
             else:
-                Tl = Ts[prep.field_link[f]]
-                P1 = tf.transform_points(Tl, np.array(fc.p1))
-                P2 = tf.transform_points(Tl, np.array(fc.p2))
-            best, best_p, best_o = math.inf, np.full(3, np.nan), -1
-            for o, tris in enumerate(world_tris):
-                vals, pts = triangles_min_focal_sum(tris, P1, P2)
-                j = int(np.argmin(vals))
-                if vals[j] < best:
-                    best, best_p, best_o = float(vals[j]), pts[j], o
-            cx = best / np.linalg.norm(P2 - P1)
-            er = fc.er
-            if fc.er_mode == "speed":
-                v = np.linalg.norm(P1 - prev_p1[f]) / cfg.dt_s if k > 0 else 0.0
-                er = max(fc.er_floor, min(1.0, v / fc.v_max_mps))
-            mag = (
-                float(force_magnitude(cx, fc.kf, fc.kp, er)) if cfg.fields and best_o >= 0 else 0.0
+                R = update_orientation(R, M, cfg.km, cfg.dt_s, dR)
+            if st.variable:
+                length, rate = update_length(
+                    length, rate, f_length, cfg.km, cfg.kd, cfg.dt_s, *st.length_range_m,
+                    st.length_m, cfg.moment_mode,
+                )  # fmt: skip
+        try:
+            last = float(out["length"][k - 1]) if st.variable and k > 0 else None
+            q, length, rate = _reference_ik(
+                prep.ik, R, spots[k], length, rate, last, q, T_nozzle_flange
             )
-            Fv = np.zeros(3)
-            if mag > 0 and np.linalg.norm(P1 - best_p) > 0:
-                Fv = (P1 - best_p) / np.linalg.norm(P1 - best_p) * mag
-                if fc.transfer != "none":
-                    forces.append(transferred_force(Fv, fc.transfer, P1, P2))
-            out["foci"][k, f] = [P1, P2]
-            out["cx"][k, f], out["er"][k, f], out["obs"][k, f] = cx, er, best_o
-            out["force"][k, f], out["point"][k, f] = Fv, best_p
-            prev_p1[f] = P1
+        except IKError as e:
+            failure, done = _ik_failure(prep, k, e, float(s[k])), k
+            break
+        nozzle = spots[k] - length * R[:, 2]
+        forces, along = _reference_fields(prep, world_tris, out, k, q, R, nozzle, spots[k], prev_p1)
         M_rep = repulsive_moment(nozzle, spots[k], forces) if forces else np.zeros(3)
+        torque = joint_limit_torque(q, lower, upper, jl_margin, jl_gain)
+        if jl_gain > 0 and np.any(torque != 0.0):
+            M_jl = _reference_joint_limit_moment(
+                prep.ik, R, spots[k], length, T_nozzle_flange, q, torque
+            )
+            M_rep = M_rep + M_jl
+            out["jl_torque"][k], out["jl_moment"][k] = torque, M_jl
+        any_force = bool(forces) or bool(np.any(out["jl_torque"][k] != 0.0))
         M_sp = spring_moment(R_plan[k], R, cfg.ksp)
-        M, branch = select_moment(M_rep, M_sp, bool(forces), cfg.moment_mode)
-        out["q"][k], out["R"][k], out["nozzle"][k] = q, R, nozzle
+        M, branch = select_moment(M_rep, M_sp, any_force, cfg.moment_mode)
+        if st.variable:
+            f_length = length_force(
+                along, length, st.length_m, st.length_ksp, any_force, cfg.moment_mode
+            )
+        out["q"][k], out["R"][k], out["nozzle"][k], out["length"][k] = q, R, nozzle, length
         out["moment"][k], out["branch"][k] = M, branch
-    return _trajectory(prep, s, spots, R_plan, out, done, len(s), time.perf_counter() - t0, failure)
+    traj = _trajectory(prep, s, spots, R_plan, out, done, len(s), failure)
+    traj.plan_s = traj.compute_time_s = time.perf_counter() - t0
+    return traj
+
+
+def _reference_ik(
+    ik: IKSolver, R, spot, length: float, rate: float, last: float | None, q, T_nozzle_flange
+) -> tuple[np.ndarray, float, float]:
+    """A step's joints, stream length and length rate: IK of the stream ``length`` long;
+    where that fails and a variable stream changed its length from the last step's
+    ``last``, that length with its rate stopped. Raises the IK's error where neither works."""
+    try:
+        return ik.solve(tf.make_pose(R, spot - length * R[:, 2]) @ T_nozzle_flange, q), length, rate
+    except IKError:
+        if last is None or last == length:
+            raise
+    return ik.solve(tf.make_pose(R, spot - last * R[:, 2]) @ T_nozzle_flange, q), last, 0.0
+
+
+def _reference_fields(
+    prep: PreparedPlan, world_tris: list, out: dict, k: int, q, R, nozzle, spot, prev_p1
+) -> tuple[list, float]:
+    """Step ``k``'s fields by brute force over every triangle, into ``out``; returns the
+    transferred forces that turn the stream (eqs 6-11) and the sum of their fields'
+    pushes on a variable stream's length (:func:`ff3d.stream.length_push`)."""
+    scene, cfg = prep.scene, prep.scene.planner
+    Ts = prep.robot.fk(q)
+    forces, along = [], 0.0
+    for f, fc in enumerate(scene.fields):
+        if fc.link == "stream":
+            P1, P2 = nozzle, spot - scene.stream.spot_margin_m * R[:, 2]
+        else:
+            Tl = Ts[prep.field_link[f]]
+            P1 = tf.transform_points(Tl, np.array(fc.p1))
+            P2 = tf.transform_points(Tl, np.array(fc.p2))
+        best, best_p, best_o = math.inf, np.full(3, np.nan), -1
+        for o, tris in enumerate(world_tris):
+            vals, pts = triangles_min_focal_sum(tris, P1, P2)
+            j = int(np.argmin(vals))
+            if vals[j] < best:
+                best, best_p, best_o = float(vals[j]), pts[j], o
+        cx = best / np.linalg.norm(P2 - P1)
+        er = fc.er
+        if fc.er_mode == "speed":
+            v = np.linalg.norm(P1 - prev_p1[f]) / cfg.dt_s if k > 0 else 0.0
+            er = max(fc.er_floor, min(1.0, v / fc.v_max_mps))
+        mag = float(force_magnitude(cx, fc.kf, fc.kp, er)) if cfg.fields and best_o >= 0 else 0.0
+        Fv = np.zeros(3)
+        if mag > 0 and np.linalg.norm(P1 - best_p) > 0:
+            Fv = (P1 - best_p) / np.linalg.norm(P1 - best_p) * mag
+            if fc.transfer != "none":
+                forces.append(transferred_force(Fv, fc.transfer, P1, P2))
+                along += length_push(Fv, P1, P2, best_p, float(cx), R[:, 2], fc.link == "stream")
+        out["foci"][k, f] = [P1, P2]
+        out["cx"][k, f], out["er"][k, f], out["obs"][k, f] = cx, er, best_o
+        out["force"][k, f], out["point"][k, f] = Fv, best_p
+        prev_p1[f] = P1
+    return forces, along
+
+
+def _reference_joint_limit_moment(
+    ik: IKSolver, R, spot, length: float, T_nozzle_flange, q, torque
+) -> np.ndarray:
+    """The joint-limit field's moment (:func:`ff3d._step.joint_limit_moment_nb`): the
+    torques through the IK's finite difference about each world axis."""
+    M = np.zeros(3)
+    for a in range(3):
+        R_turned = tf.so3_exp(JACOBIAN_STEP_RAD * np.eye(3)[a]) @ R
+        nozzle = spot - length * R_turned[:, 2]
+        try:
+            q_turned = ik.solve(tf.make_pose(R_turned, nozzle) @ T_nozzle_flange, q_prev=q)
+        except IKError:
+            continue
+        M[a] = float(torque @ (q_turned - q)) / JACOBIAN_STEP_RAD
+    return M
 
 
 __all__ = ["plan", "plan_reference", "prepare"]

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ff3d import oscillation as osc
 from ff3d.coat import Coat, compute_coat
 from ff3d.ik import IKSolver
 from ff3d.path import PlannedPath
@@ -186,7 +187,16 @@ class Trajectory:
         foci: (T, F, 2, 3) world foci (P1, P2). cx: (T, F). er: (T, F).
         force: (T, F, 3) eq. 8 force vectors. min_point: (T, F, 3) smallest-Cx points.
         min_obstacle: (T, F) obstacle index (-1 none). moment: (T, 3) the moment that
-        acted (drives step k+1). branch: (T,) 0 spring, 1 repulsive, 2 sum (eq. 14).
+        acted (drives step k+1). branch: (T,) 0 spring, 1 repulsive, 2 sum (eq. 14; the
+        damped mode sums).
+        stream_length: (T,) m, nozzle to spot (None: the scene's fixed length; see
+            :attr:`lengths`). joint_limit_torque: (T, 6) the joint-limit field's torque
+            per joint; joint_limit_moment: (T, 3) its moment on the stream, part of
+            ``moment`` (None: no field).
+        compute_time_s: ``prepare_s + plan_s``. prepare_s: the scene's preparation
+            (robot, meshes, BVHs, path: :attr:`PreparedPlan.prepare_s`). plan_s: the path's steps,
+            the step loop and this trajectory. compile_s: the step loop's compilation (or
+            loading from numba's cache) in this process, in neither.
     """
 
     scene: Scene
@@ -213,6 +223,12 @@ class Trajectory:
     ik_failure: IKFailure | None = None
     verification: Verification | None = None  # the exact check, when run
     extra: dict[str, Any] = field(default_factory=dict)
+    stream_length: FloatArray | None = None
+    joint_limit_torque: FloatArray | None = None
+    joint_limit_moment: FloatArray | None = None
+    prepare_s: float = 0.0
+    plan_s: float = 0.0
+    compile_s: float = 0.0
 
     @property
     def n_steps(self) -> int:
@@ -229,6 +245,33 @@ class Trajectory:
     @property
     def force_magnitude(self) -> FloatArray:
         return np.linalg.norm(self.force, axis=-1)
+
+    @property
+    def lengths(self) -> FloatArray:
+        """(T,) the stream's length at each step, m (the fixed length broadcast when the
+        trajectory does not hold them)."""
+        if self.stream_length is not None:
+            return np.asarray(self.stream_length)
+        return np.full(self.n_steps, float(self.scene.stream.length_m))
+
+    def field_acting(self) -> NDArray[np.bool_]:
+        """(T,) True where a protected link's force or the joint-limit field's torque is
+        not zero."""
+        acting = np.any(self.force_magnitude > 0.0, axis=1) if self.n_steps else np.zeros(0, bool)
+        if self.joint_limit_torque is not None:
+            acting = acting | np.any(self.joint_limit_torque != 0.0, axis=1)
+        return np.asarray(acting, dtype=bool)
+
+    def stream_angular_acceleration(self) -> FloatArray:
+        """(T,) rad/s², the stream direction's angular acceleration, NaN at both ends
+        (:func:`ff3d.oscillation.angular_acceleration`)."""
+        return osc.angular_acceleration(self.stream_dir, self.scene.planner.dt_s)
+
+    def oscillation(self) -> osc.Oscillation:
+        """The oscillation measure (:mod:`ff3d.oscillation`, docs/plan-format.md)."""
+        return osc.measure(
+            self.stream_dir, self.nozzle, self.field_acting(), self.scene.planner.dt_s
+        )
 
     @functools.cached_property
     def spray_on(self) -> NDArray[np.bool_]:
@@ -312,6 +355,15 @@ class Trajectory:
             else {},
             "repulsive_steps": int(np.sum(self.branch != BRANCH_SPRING)),
             "ik_failures": [] if self.ik_failure is None else [self.ik_failure.to_dict()],
+            "prepare_s": self.prepare_s,
+            "plan_s": self.plan_s,
+            "compile_s": self.compile_s,
+            **self.oscillation().summary(),
+            "stream_length_min_m": float(self.lengths.min()) if self.n_steps else None,
+            "stream_length_max_m": float(self.lengths.max()) if self.n_steps else None,
+            "joint_limit_steps": 0
+            if self.joint_limit_torque is None
+            else int(np.sum(np.any(self.joint_limit_torque != 0.0, axis=1))),
         }
         if self.verification is not None:
             out.update(self.verification.summary())
@@ -327,13 +379,14 @@ class Trajectory:
             )
         if self.coat is not None:  # a coverage path: the coat's numbers (its map aside)
             out["coat"] = self.coat.statistics
+        out["verify_s"] = out.get("verify_time_s")
         return out
 
 
 @dataclass(frozen=True, eq=False)
 class PreparedPlan:
     """Everything the step loop needs, built once per scene (edits rebuild only what
-    changed: obstacle poses reuse the BVHs)."""
+    changed: obstacle poses reuse the BVHs); ``prepare_s``: how long that took."""
 
     scene: Scene
     robot: Robot
@@ -341,6 +394,7 @@ class PreparedPlan:
     geometry: SceneGeometry
     path: PlannedPath
     field_link: NDArray[np.int64]
+    prepare_s: float = 0.0
 
 
 __all__ = ["IKFailure", "PreparedPlan", "Trajectory", "Verification"]

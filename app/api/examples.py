@@ -232,6 +232,17 @@ EXAMPLE_SUMMARY: dict[str, Any] = {
     "joint_limit_violations": [],
     "joint_speed_violations": [],
     "verify_time_s": 0.002,
+    "prepare_s": 0.002,
+    "plan_s": 0.0003,
+    "compile_s": 0.0,
+    "verify_s": 0.002,
+    "stream_ang_acc_rms_rad_s2": 0.0,
+    "stream_ang_acc_max_rad_s2": 0.0,
+    "stream_reversals": 0,
+    "nozzle_speed_jitter_mps": 0.0,
+    "stream_length_min_m": 0.3,
+    "stream_length_max_m": 0.3,
+    "joint_limit_steps": 0,
 }
 
 EXAMPLE_PLAN: dict[str, Any] = {
@@ -245,6 +256,7 @@ EXAMPLE_PLAN: dict[str, Any] = {
     "obstacle_names": ["ceiling"],
     "dt_s": 0.1,
     "stream_length_m": 0.3,
+    "stream_length_range_m": [0.3, 0.3],
     "fields": True,
     "path_waypoints": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
     "path_polyline": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
@@ -253,6 +265,7 @@ EXAMPLE_PLAN: dict[str, Any] = {
     "spot": [[0.25, -0.35, 2.97], [0.25, -0.347, 2.97]],
     "stream_dir": [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
     "nozzle": [[0.25, -0.35, 2.67], [0.25, -0.347, 2.67]],
+    "stream_length": [0.3, 0.3],
     "cx": [[1.8], [1.8]],
     "force": [[[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]]],
     "min_point": [[[0.25, -0.35, 2.97]], [[0.25, -0.347, 2.97]]],

@@ -269,6 +269,17 @@ class PlanSummary(_Response):
     joint_limit_violations: list[JointLimitViolationOut] | None
     joint_speed_violations: list[JointSpeedViolationOut] | None
     verify_time_s: float | None
+    prepare_s: float = Field(description="preparing the scene: robot, meshes, BVHs, path (s)")
+    plan_s: float = Field(description="the step loop and the trajectory, never compiling (s)")
+    compile_s: float = Field(description="compiling (or loading) the step loop first (s)")
+    verify_s: float | None = Field(description="the exact check (s), null if not run")
+    stream_ang_acc_rms_rad_s2: float = Field(description="RMS of the stream direction's angular acceleration")  # fmt: skip
+    stream_ang_acc_max_rad_s2: float = Field(description="its largest magnitude")
+    stream_reversals: int = Field(description="reversals of its angular velocity while a field acts")  # fmt: skip
+    nozzle_speed_jitter_mps: float = Field(description="RMS of the nozzle speed off its 1 s moving average")  # fmt: skip
+    stream_length_min_m: float | None
+    stream_length_max_m: float | None
+    joint_limit_steps: int = Field(description="steps where the joint-limit field acted")
 
 
 class PlanSummaryResponse(_Response):
@@ -292,6 +303,7 @@ class PlanResponse(_Response):
     obstacle_names: list[str]
     dt_s: float
     stream_length_m: float
+    stream_length_range_m: tuple[float, float] = Field(description="m, a variable stream's [min, max]")  # fmt: skip
     fields: bool
     path_waypoints: list[Vec3]
     path_polyline: list[Vec3]
@@ -300,6 +312,7 @@ class PlanResponse(_Response):
     spot: list[Vec3]
     stream_dir: list[Vec3]
     nozzle: list[Vec3]
+    stream_length: list[float] = Field(description="(T,) m, nozzle to spot")
     cx: list[list[float | None]] = Field(description="(T, F), null without an obstacle")
     force: list[list[Vec3]] = Field(description="(T, F, 3) eq. 8")
     min_point: list[list[Vec3 | None]]

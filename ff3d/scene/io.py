@@ -46,7 +46,7 @@ from ff3d.scene.model import (
     StreamConfig,
     Waypoint,
 )
-from ff3d.scene.params import PARAMS, Param, group
+from ff3d.scene.params import PARAMS, Param, group, param
 from ff3d.transforms import FloatArray
 
 #: The first scene format: the same document with unit-less key names.
@@ -471,14 +471,7 @@ def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
 
     robot = _parse_robot(d.sub("robot"), base)
 
-    s = d.sub("stream")
-    stream = StreamConfig(**s.params(group("stream")))
-    if stream.spot_margin_m >= 0.5 * stream.length_m:
-        s.fail(
-            "spot_margin_m",
-            f"must be less than half the stream length ({stream.length_m:g} m), got {stream.spot_margin_m:g}",
-        )
-    s.done()
+    stream = _parse_stream(d.sub("stream"))
 
     p = d.sub("planner")
     planner = PlannerConfig(**p.params(group("planner")))
@@ -528,6 +521,36 @@ def _scene_from_dict(doc: Any, source: str | None, base: Path) -> Scene:
     )
     _check_fields_against_robot(scene)
     return scene
+
+
+def _parse_stream(s: _Doc) -> StreamConfig:
+    """The stream; ``length_m`` may be a range ``[min, max]`` (nominal: the middle), the
+    same as ``length_m: (min + max) / 2`` with ``shorten_m`` and ``lengthen_m`` half the
+    range."""
+    raw = s.data.get("length_m")
+    if not isinstance(raw, (list, tuple)):
+        stream = StreamConfig(**s.params(group("stream")))
+    else:
+        lo, hi = _vector(raw, 2, s.path("length_m"), s.source)
+        length = param("stream.length_m")
+        for i, x in enumerate((lo, hi)):
+            length.check(x, s.path(f"length_m[{i}]"), s.source)
+        if not lo < hi:
+            s.fail("length_m", f"a range [min, max] needs min < max, got {list(raw)}")
+        for key in ("shorten_m", "lengthen_m"):
+            if s.has(key):
+                s.fail(key, "give the range as length_m: [min, max] or by shorten_m and "
+                       "lengthen_m, not both")  # fmt: skip
+        half = 0.5 * (hi - lo)
+        values = s.params(tuple(p for p in group("stream") if p.key != "length_m"))
+        stream = StreamConfig(**{**values, "length_m": lo + half, "shorten_m": half,
+                                 "lengthen_m": half})  # fmt: skip
+        s.used.add("length_m")
+    problem = stream.problem()
+    if problem is not None:
+        s.fail(*problem)
+    s.done()
+    return stream
 
 
 def _parse_path(d: _Doc, obstacles: tuple[ObstacleSpec, ...]) -> PathSpec:
@@ -701,9 +724,7 @@ def _coverage_doc(coverage: CoverageSpec) -> dict[str, Any]:
         d["faces"] = list(coverage.faces)
     if coverage.direction is not None:
         d["direction"] = (
-            coverage.direction
-            if isinstance(coverage.direction, str)
-            else list(coverage.direction)
+            coverage.direction if isinstance(coverage.direction, str) else list(coverage.direction)
         )
     if coverage.angle_rad is not None:
         d["angle_rad"] = coverage.angle_rad

@@ -104,10 +104,51 @@ class StreamConfig:
             painted surface, which the stream touches at the spot, stays outside its force
             field while the stream is near its planned (normal) orientation. See
             The method decisions in docs/method-decisions.md say why.
+        shorten_m, lengthen_m: how much shorter and longer than ``length_m`` the stream
+            may become (the spray's standoff tolerance; 0 and 0: a fixed stream). With a
+            range the length is a state of the dynamics: the forces' parts along the
+            stream push it, a spring pulls it back to ``length_m``, the nominal length.
+            A scene file may give the range as ``length_m: [min, max]`` (nominal: the
+            middle).
+        length_ksp: Ksl, the length's spring, on its stretch ``length / length_m - 1``
+            (the moment unit per unit stretch; equal to Ksp it returns the length at the
+            orientation's rate).
     """
 
     length_m: float = 400 * MM
     spot_margin_m: float = 20 * MM
+    shorten_m: float = 0.0
+    lengthen_m: float = 0.0
+    length_ksp: float = 2.0
+
+    @property
+    def length_range_m(self) -> tuple[float, float]:
+        """``(shortest, longest)`` stream, m: ``length_m - shorten_m``, ``length_m +
+        lengthen_m`` (equal for a fixed stream)."""
+        return (self.length_m - self.shorten_m, self.length_m + self.lengthen_m)
+
+    @property
+    def variable(self) -> bool:
+        """Whether the length is a state of the dynamics (a range, not one number)."""
+        return self.shorten_m > 0.0 or self.lengthen_m > 0.0
+
+    def problem(self) -> tuple[str, str] | None:
+        """What is wrong with a stream whose parameters are each in their range, as
+        ``(key, message)``, or None: the shortest stream must be longer than twice the
+        spot margin (and than nothing)."""
+        shortest = self.length_range_m[0]
+        if self.shorten_m >= self.length_m:
+            return (
+                "shorten_m",
+                f"must be less than the stream length ({self.length_m:g} m), got {self.shorten_m:g}",
+            )
+        if self.spot_margin_m >= 0.5 * shortest:
+            what = "the shortest stream" if self.variable else "the stream length"
+            return (
+                "spot_margin_m",
+                f"must be less than half {what} ({shortest:g} m), got {self.spot_margin_m:g}",
+            )
+        return None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,8 +160,16 @@ class PlannerConfig:
         dt_s: step, s (0.1).
         km: the stream's mass factor Km in eq. 18 (2).
         ksp: the restoring spring Ksp in eq. 13 (2).
-        moment_mode: ``"switch"`` (eq. 14: the spring acts only when no force does) or
-            ``"sum"`` (repulsive moments and spring always added).
+        moment_mode: ``"switch"`` (eq. 14: the spring acts only when no force does),
+            ``"sum"`` (repulsive moments and spring always added) or ``"damped"`` (added,
+            and the stream's orientation gets an angular velocity and the damper ``kd``:
+            the paper's "damper factor", which takes the corner oscillation away).
+        kd: Kd, the damped mode's damper: moment per rad/s of the stream's angular
+            velocity (and force per m/s of a variable length's rate).
+        joint_limit_margin_rad: the joint-limit field acts on a joint within this of a
+            limit.
+        joint_limit_gain: Kjl, the joint-limit field's torque at the limit (the moment
+            unit; 0: no joint-limit field, as the paper).
         fields: False plans with the force fields switched off (the spot follows the plan
             exactly), to show what the fields avoid.
         max_steps: refuse paths longer than this many steps.
@@ -133,6 +182,9 @@ class PlannerConfig:
     moment_mode: str = "switch"
     fields: bool = True
     max_steps: int = 200_000
+    kd: float = 6.0
+    joint_limit_margin_rad: float = 0.2
+    joint_limit_gain: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)

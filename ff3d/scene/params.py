@@ -188,8 +188,27 @@ PARAMS: tuple[Param, ...] = (
     ),
     Param(
         group="planner", key="moment_mode", label="Moment mode", kind="choice",
-        choices=("switch", "sum"), equation="eq. 14",
-        doc="switch: the spring acts only while no force does; sum: always both",
+        choices=("switch", "sum", "damped"), equation="eq. 14",
+        doc="switch: the spring acts only while no force does; sum: always both; damped: "
+        "both, and the stream turns with an angular velocity slowed by the damper Kd",
+    ),
+    Param(
+        group="planner", key="kd", label="Kd damper", unit="moment·s/rad",
+        lo=0.0, equation="eq. 18, damped",
+        doc="the damped mode's damper: moment per rad/s of the stream's angular velocity",
+        gui_lo=0.0, gui_hi=200.0, gui_step=0.5,
+    ),
+    Param(
+        group="planner", key="joint_limit_gain", label="Kjl joint-limit field",
+        unit="moment", lo=0.0, equation="eq. 7 on a joint",
+        doc="the joint-limit field's torque at a joint's limit (0: off, as the paper)",
+        gui_lo=0.0, gui_hi=200.0, gui_step=0.5,
+    ),
+    Param(
+        group="planner", key="joint_limit_margin_rad", label="Joint-limit margin",
+        unit="rad", lo=0.0, lo_open=True, hi=3.0, equation="eq. 7 on a joint",
+        doc="the joint-limit field acts on a joint this close to a limit",
+        gui_lo=0.01, gui_hi=1.0, gui_step=0.01,
     ),
     Param(
         group="planner", key="fields", label="Force fields on", kind="bool",
@@ -203,9 +222,29 @@ PARAMS: tuple[Param, ...] = (
     Param(
         group="stream", key="length_m", label="Stream length", unit="m",
         lo=0.01, hi=5.0, equation="eq. 20",
-        doc="nozzle to spot",
+        doc="nozzle to spot (a variable stream's nominal length)",
         gui_lo=50.0, gui_hi=2000.0, gui_step=5.0, display_unit="mm", display_scale=1e3,
         v1_key="length",
+    ),
+    Param(
+        group="stream", key="shorten_m", label="Stream may shorten by", unit="m",
+        lo=0.0, hi=5.0, equation="eq. 20, variable",
+        doc="how much shorter than its nominal length the stream may become (0 and "
+        "lengthen 0: a fixed stream)",
+        gui_lo=0.0, gui_hi=500.0, gui_step=5.0, display_unit="mm", display_scale=1e3,
+    ),
+    Param(
+        group="stream", key="lengthen_m", label="Stream may lengthen by", unit="m",
+        lo=0.0, hi=5.0, equation="eq. 20, variable",
+        doc="how much longer than its nominal length the stream may become",
+        gui_lo=0.0, gui_hi=500.0, gui_step=5.0, display_unit="mm", display_scale=1e3,
+    ),
+    Param(
+        group="stream", key="length_ksp", label="Ksl length spring", unit="moment",
+        lo=0.0, equation="eq. 13 on the length",
+        doc="pulls a variable stream back to its nominal length: per unit of stretch "
+        "(length / nominal - 1)",
+        gui_lo=0.0, gui_hi=1000.0, gui_step=0.5,
     ),
     Param(
         group="stream", key="spot_margin_m", label="Spot margin", unit="m",

@@ -62,6 +62,7 @@ PLAN_KEYS = (
     "obstacle_names",
     "dt_s",
     "stream_length_m",
+    "stream_length_range_m",
     "fields",
     "path_waypoints",
     "path_polyline",
@@ -70,6 +71,7 @@ PLAN_KEYS = (
     "spot",
     "stream_dir",
     "nozzle",
+    "stream_length",
     "cx",
     "force",
     "min_point",
@@ -438,8 +440,9 @@ def test_plan_figure(traj: Trajectory, tmp_path: Path) -> None:
     assert img.ndim == 3 and img.shape[2] in (3, 4)
     assert img.shape[0] > 600 and img.shape[1] > 800
     assert float(img[..., :3].std()) > 0.05  # not a blank canvas
-    # four panels without verification (joints, nozzle speed, spot speed, force)
-    assert img.shape[0] == round((2.3 * 4 + 1.0) * 100)
+    # five panels without verification (joints, nozzle speed, spot speed, force, the
+    # stream's angular acceleration)
+    assert img.shape[0] == round((2.3 * 5 + 1.0) * 100)
 
 
 def test_plan_figure_compare_and_verified(
@@ -447,7 +450,7 @@ def test_plan_figure_compare_and_verified(
 ) -> None:
     data = plan_figure_png(verified, compare=traj_off)
     img = _read_png(data)
-    assert img.shape[0] == round((2.3 * 5 + 1.0) * 100)  # + the clearance panel
+    assert img.shape[0] == round((2.3 * 6 + 1.0) * 100)  # + the clearance panel
     assert float(img[..., :3].std()) > 0.05
     buf = io.BytesIO()
     plan_figure(verified, buf, compare=traj_off)

@@ -81,6 +81,60 @@ def test_compiled_loop_equals_the_plain_twin(name: str, steps: int) -> None:
     np.testing.assert_array_equal(fast.min_obstacle[:steps], slow.min_obstacle)
 
 
+def _variant(name: str, mode: str, variable: bool, gain: float = 0.0) -> Scene:
+    scene = load_scene(scene_file(name))
+    stream = scene.stream
+    if variable:
+        stream = dataclasses.replace(stream, shorten_m=0.05, lengthen_m=0.05)
+    planner = dataclasses.replace(scene.planner, moment_mode=mode)
+    if gain:
+        planner = dataclasses.replace(planner, joint_limit_gain=gain)
+    return scene.replace(planner=planner, stream=stream)
+
+
+@pytest.mark.parametrize(
+    ("name", "mode", "variable", "gain", "steps"),
+    [
+        ("case2_wall", "switch", True, 0.0, 160),
+        ("case2_wall", "sum", False, 0.0, 160),
+        ("case2_wall", "sum", True, 0.0, 160),
+        ("case2_wall", "damped", False, 0.0, 160),
+        ("case2_wall", "damped", True, 0.0, 160),
+        ("joint_limit_behind", "switch", False, 20.0, 215),
+        ("joint_limit_behind", "damped", True, 20.0, 215),
+    ],
+)
+def test_every_mode_equals_the_plain_twin(
+    name: str, mode: str, variable: bool, gain: float, steps: int
+) -> None:
+    scene = _variant(name, mode, variable, gain)
+    fast = plan(scene)
+    slow = plan_reference(scene, max_steps=steps)
+    assert fast.completed and slow.n_steps == steps
+    acting = np.any(slow.force_magnitude > 0, axis=1)
+    assert acting.any(), "the window must include steps where the fields act"
+    if variable:
+        assert np.ptp(slow.lengths) > 0.005, "and where the length moves"
+    if gain:
+        assert np.any(slow.joint_limit_torque != 0), "and where the joint-limit field acts"
+    tol = 1e-9 if not gain else 1e-7  # the joint-limit moment is a finite difference
+    for attr, t in [
+        ("joints", tol),
+        ("R_stream", tol),
+        ("nozzle", tol),
+        ("lengths", tol),
+        ("cx", tol),
+        ("force", 100 * tol),
+        ("moment", 100 * tol),
+        ("joint_limit_torque", 100 * tol),
+        ("joint_limit_moment", 1000 * tol),
+    ]:
+        np.testing.assert_allclose(
+            getattr(fast, attr)[:steps], getattr(slow, attr), atol=t, err_msg=attr
+        )
+    np.testing.assert_array_equal(fast.branch[:steps], slow.branch)
+
+
 def test_stream_normal_to_a_flat_surface_stays_normal_for_1000_steps() -> None:
     # a 3 m zigzag under a bare ceiling: 1000 steps, nothing else near
     wps = [
@@ -203,6 +257,18 @@ def test_too_many_steps_names_the_limit() -> None:
     scene = _ceiling_scene(max_steps=100)
     with pytest.raises(SceneError, match=r"planner\.max_steps: the path needs \d+ steps"):
         plan(scene)
+
+
+def test_times_never_count_compiling() -> None:
+    scene = load_scene(scene_file("case2_wall"))
+    prep = prepare(scene)
+    plan(scene, prepared=prep)  # the step loop is compiled (or loaded) by now
+    traj = plan(scene, prepared=prep, verify=True)
+    s = traj.summary()
+    assert s["compile_s"] == 0.0
+    assert s["prepare_s"] == prep.prepare_s > 0
+    assert 0 < s["plan_s"] and s["compute_time_s"] == pytest.approx(s["prepare_s"] + s["plan_s"])
+    assert s["verify_s"] == s["verify_time_s"] == traj.verification.compute_time_s > 0
 
 
 def test_sum_mode_and_speed_scaled_er() -> None:

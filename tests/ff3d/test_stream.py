@@ -128,3 +128,77 @@ def test_compiled_twins_equal_the_plain_functions(rng: np.random.Generator) -> N
             assert turns == (name != "none")
             extra = repulsive_moment(nozzle, spot, [transferred_force(F, name, P1, P2)])
             np.testing.assert_allclose(M, 0.5 + extra, atol=1e-12)
+
+
+def test_damped_twins_equal_the_plain_functions(rng: np.random.Generator) -> None:
+    from ff3d.stream import (
+        damped_update,
+        damped_update_nb,
+        length_force,
+        length_force_nb,
+        length_push,
+        length_push_nb,
+        update_length,
+        update_length_nb,
+    )
+
+    for _ in range(50):
+        R = tf.so3_exp(rng.normal(size=3))
+        w, M = rng.normal(size=3), rng.normal(size=3)
+        dR = tf.so3_exp(rng.normal(size=3) * 0.01)
+        kd = float(rng.uniform(0, 20))
+        R_ref, w_ref = damped_update(R, w, M, KM, kd, DT, dR)
+        w_nb = w.copy()
+        np.testing.assert_allclose(damped_update_nb(R, w_nb, M, KM, kd, DT, dR), R_ref, atol=1e-12)
+        np.testing.assert_allclose(w_nb, w_ref, atol=1e-12)
+        F, P1, P2, pt = rng.normal(size=(4, 3))
+        cx = float(rng.uniform(1.0, 1.2))
+        for stream in (True, False):
+            np.testing.assert_allclose(
+                length_push_nb(F, P1, P2, pt, cx, R, stream),
+                length_push(F, P1, P2, pt, cx, R[:, 2], stream),
+                atol=1e-12,
+            )
+        along, L = float(rng.normal()), float(rng.uniform(0.3, 0.5))
+        for mode, code in MOMENT_MODE.items():
+            for any_force in (False, True):
+                f = length_force(along, L, 0.4, KSP, any_force, mode)
+                assert length_force_nb(along, L, 0.4, KSP, any_force, code) == pytest.approx(f)
+                got = update_length_nb(L, 0.1, f, KM, kd, DT, 0.3, 0.5, 0.4, code)
+                np.testing.assert_allclose(
+                    got, update_length(L, 0.1, f, KM, kd, DT, 0.3, 0.5, 0.4, mode), atol=1e-15
+                )
+
+
+def test_the_damper_turns_the_spring_into_a_damped_oscillator() -> None:
+    from ff3d.stream import damped_update
+
+    R_plan = np.eye(3)
+    errors = {}
+    for kd in (0.5, 6.0):
+        R, w = tf.so3_exp([0.2, 0.0, 0.0]), np.zeros(3)
+        e = []
+        for _ in range(400):
+            M, _ = select_moment(np.zeros(3), spring_moment(R_plan, R, KSP), False, "damped")
+            R, w = damped_update(R, w, M, KM, kd, DT)
+            e.append(tf.so3_log(R)[0])
+        errors[kd] = np.array(e)
+    # light damping overshoots (the stream swings through its plan), the default's does
+    # not, and both come back
+    assert errors[0.5].min() < -0.05
+    assert errors[6.0].min() > -1e-9 and np.all(np.diff(errors[6.0]) <= 1e-12)
+    assert abs(errors[0.5][-1]) < 0.01 and abs(errors[6.0][-1]) < 0.02
+
+
+def test_the_stretch_takes_the_steps_of_the_orientation() -> None:
+    from ff3d.stream import length_force, update_length
+
+    # eq. 18's step on the stretch: Km 0.5 F dt^2 of the nominal length, held in range
+    L, rate = update_length(0.4, 0.0, 5.0, KM, 6.0, DT, 0.3, 0.5, 0.4, "switch")
+    assert (L, rate) == (pytest.approx(0.4 + 0.4 * KM * 0.5 * 5.0 * DT * DT), 0.0)
+    assert update_length(0.49, 0.0, 1e3, KM, 6.0, DT, 0.3, 0.5, 0.4, "sum") == (0.5, 0.0)
+    assert update_length(0.31, 2.0, -1e3, KM, 6.0, DT, 0.3, 0.5, 0.4, "damped") == (0.3, 0.0)
+    # the spring pulls back to nominal; in switch mode only while no force acts
+    assert length_force(0.0, 0.44, 0.4, KSP, False) == pytest.approx(-KSP * 0.1)
+    assert length_force(3.0, 0.44, 0.4, KSP, True) == pytest.approx(0.4 * 3.0)
+    assert length_force(3.0, 0.44, 0.4, KSP, True, "sum") == pytest.approx(1.2 - 0.2)

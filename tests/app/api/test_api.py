@@ -293,7 +293,8 @@ def test_plan_full_is_the_cli_plan_json(client: TestClient) -> None:
     PlanResponse.model_validate(api)
     cli = json.loads(json.dumps(plan_to_dict(plan(scene_from_dict(SCENE), verify=True))))
     for d in (api, cli):
-        for key in ("compute_time_s", "verify_time_s"):
+        timings = ("compute_time_s", "verify_time_s", "prepare_s", "plan_s", "compile_s")
+        for key in (*timings, "verify_s"):
             d["summary"].pop(key)
     assert api == cli
 
