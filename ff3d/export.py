@@ -499,8 +499,14 @@ def _title(traj: Trajectory, compare: Trajectory | None) -> str:
     fields = "fields on" if traj.scene.planner.fields else "fields off"
     title = f"{traj.scene.name} ({fields}): " + ", ".join(parts)
     if compare is not None:
-        title += "\ndashed: fields off: " + ", ".join(_outcome(compare.summary()))
+        title += f"\ndashed: {_compare_name(compare)}: " + ", ".join(_outcome(compare.summary()))
     return title
+
+
+def _compare_name(compare: Trajectory) -> str:
+    """What a compared plan is called in the figure: fields off, or its moment mode."""
+    cfg = compare.scene.planner
+    return "fields off" if not cfg.fields else f"{cfg.moment_mode} mode"
 
 
 def plan_figure_png(traj: Trajectory, *, compare: Trajectory | None = None) -> bytes:
@@ -551,7 +557,7 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
 
     plans = [(traj, "-", "")]
     if compare is not None:
-        off = " (fields off)" if not compare.scene.planner.fields else " (compare)"
+        off = f" ({_compare_name(compare)})"
         plans.append((compare, "--", off))
     verified = any(p.verification is not None for p, _, _ in plans)
     variable = any(p.scene.stream.variable for p, _, _ in plans)
