@@ -36,6 +36,7 @@ import numba as nb
 import numpy as np
 
 from ff3d._bodies import STREAM_MIN_LENGTH_M
+from ff3d._compile import key_on_sources
 from ff3d._distance import (
     BOX,
     CYLINDER,
@@ -49,6 +50,10 @@ from ff3d._distance import (
     winding_number,
 )
 from ff3d.robot import fk_chain_nb
+
+# the cache of the kernels below holds copies of these modules' compiled code (and of
+# the constants it reads): keyed on all of their texts, an edit of any recompiles it
+key_on_sources(__file__, "ff3d._distance", "ff3d._bodies", "ff3d.robot")
 
 #: The classes of :mod:`ff3d._bodies`: the stream against the painted surface is the
 #: stream's pair whose obstacle is that step's painted one.
