@@ -90,7 +90,8 @@ class Verification:
             limit_rad_s}``: step k is the move from step k-1 to k.
         compute_time_s: wall time of :func:`ff3d.verification.verify`.
         stream_stop_m: how far short of the spot the stream body stopped.
-        exact_queries: FCL distance queries made (against ``T * n_pairs`` brute force).
+        exact_queries: the distance queries made (the compiled check's, or FCL's in its
+            twin ``verify_reference``), against ``T * n_pairs`` for brute force.
         n_pairs: (shape, obstacle) pairs per step.
     """
 
