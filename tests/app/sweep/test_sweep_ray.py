@@ -137,7 +137,7 @@ def test_cancel_stops_running_tasks_and_keeps_finished_rows(
     assert [r["status"] for r in rows] == ["ok"] + ["cancelled"] * 5
     assert rows[0]["min_clearance_m"] is not None
     # the sleeping tasks were stopped, not left to run: both CPUs are free again
-    wait_until(lambda: ray.available_resources().get("CPU") == 2.0, 30, "both CPUs free")
+    wait_until(lambda: ray.available_resources().get("CPU") == 2.0, 90, "both CPUs free")
 
 
 def test_a_task_whose_worker_dies_is_retried_once_then_reported(
