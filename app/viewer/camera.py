@@ -49,7 +49,7 @@ PREFERRED_ELEVATION = 25.0
 ELEVATIONS = (35.0, 25.0, 15.0, 5.0, -5.0, -15.0)
 #: The camera's direction over the arm's shoulder, relative to the direction from the
 #: base to the path (deg).
-PREFERRED_AZIMUTH = 110.0
+PREFERRED_AZIMUTH = 95.0
 VIEWS = ("scene", "robot", "path", "top", "side")
 
 
@@ -91,13 +91,13 @@ def path_sight(scene: Scene) -> Sight:
     """The path's points and its work surface's normals there (none without a path)."""
     pts = path_points(scene)
     if scene.path is None or not len(pts):
-        return Sight(pts)
+        return Sight(pts, behind_robot=True)
     geometry = SceneGeometry(scene)
     try:
         normals = np.array([geometry.normal_at(scene.path.surface, p) for p in pts])
     except Exception:  # a surface the path no longer names: points only
-        return Sight(pts)
-    return Sight(pts, normals)
+        return Sight(pts, behind_robot=True)
+    return Sight(pts, normals, behind_robot=True)
 
 
 def _directions(elevation_deg: float, azimuths_deg: FloatArray) -> FloatArray:
@@ -129,18 +129,36 @@ def fit_distance(
     return float(max(0.8, need.max(initial=0.0)))
 
 
+#: The robot as an occluder: a sphere of this radius (m) at each of its framed points.
+ROBOT_RADIUS_M = 0.07
+
+
 class _Occluders:
     """The scene's obstacles for ray casts: the distance along each ray to the first
-    surface it meets (embree through trimesh, each mesh in its own frame)."""
+    surface it meets (embree through trimesh, each mesh in its own frame); and the robot,
+    as spheres about ``robot`` (n, 3), which can hide the path from a camera behind it."""
 
-    def __init__(self, scene: Scene):
+    def __init__(self, scene: Scene, robot: FloatArray | None = None):
         self.items = []
         for i, spec in enumerate(scene.obstacles):
             mesh, _ = obstacle_mesh(spec, scene.base_dir, f"obstacles[{i}]")
             self.items.append((mesh, np.asarray(spec.T_world_obstacle)))
+        self.robot = np.zeros((0, 3)) if robot is None else np.asarray(robot).reshape(-1, 3)
+
+    def robot_hit(self, origins: FloatArray, dirs: FloatArray) -> FloatArray:
+        """``(n,)`` distance along each unit ray to the first robot sphere (inf: none)."""
+        if len(self.robot) == 0 or len(origins) == 0:
+            return np.full(len(origins), np.inf)
+        rel = self.robot[None, :, :] - origins[:, None, :]  # (n, S, 3)
+        b = np.einsum("nsk,nk->ns", rel, dirs)
+        d2 = np.einsum("nsk,nsk->ns", rel, rel) - b * b
+        r2 = ROBOT_RADIUS_M**2
+        t = b - np.sqrt(np.maximum(r2 - d2, 0.0))
+        t = np.where((d2 < r2) & (t > 1e-9), t, np.inf)
+        return np.asarray(t.min(axis=1))
 
     def first_hit(self, origins: FloatArray, dirs: FloatArray) -> FloatArray:
-        """``(n,)`` distance along each unit ray to the first surface (inf: none)."""
+        """``(n,)`` distance along each unit ray to the first obstacle surface (inf: none)."""
         out = np.full(len(origins), np.inf)
         if len(origins) == 0:
             return out
@@ -162,6 +180,8 @@ class Sight:
 
     points: FloatArray
     normals: FloatArray | None = None
+    #: the robot can stand in front of these (a path; not the robot's own points)
+    behind_robot: bool = False
 
 
 def _visible(occ: _Occluders, cams: FloatArray, sight: Sight) -> FloatArray:
@@ -177,7 +197,10 @@ def _visible(occ: _Occluders, cams: FloatArray, sight: Sight) -> FloatArray:
     v = np.tile(points, (C, 1)) - o
     dist = np.linalg.norm(v, axis=1)
     u = v / np.maximum(dist, 1e-9)[:, None]
-    seen = (occ.first_hit(o, u) >= dist - 0.03).astype(np.float64)
+    hit = occ.first_hit(o, u)
+    if sight.behind_robot:
+        hit = np.minimum(hit, occ.robot_hit(o, u))
+    seen = (hit >= dist - 0.03).astype(np.float64)
     if sight.normals is not None:
         facing = -np.einsum("ij,ij->i", u, np.tile(sight.normals, (C, 1)))
         seen *= np.clip(facing, 0.0, 1.0) ** 0.5
@@ -237,10 +260,12 @@ def best_view(
     must_see: list[Sight],
     aspect: float = ASPECT,
     elevations: tuple[float, ...] = ELEVATIONS,
+    robot: FloatArray | None = None,
 ) -> View:
     """The view of ``target`` that sees most of each point set in ``must_see`` (each
-    weighs the same), from above the floor, preferring a three-quarter view."""
-    occ = _Occluders(scene)
+    weighs the same; ``robot``, its points, may hide the path), from above the floor,
+    preferring a three-quarter view."""
+    occ = _Occluders(scene, robot)
     points = np.vstack([m.points for m in must_see if len(m.points)] or [target[None]])
     facing = _facing(scene, must_see[-1].points if len(must_see) > 1 else points)
     D, dist, prefs = _candidates(target, points, facing, elevations, aspect)
@@ -271,11 +296,15 @@ def top_view(scene: Scene, target: FloatArray, points: FloatArray, aspect: float
 
 
 def side_view(
-    scene: Scene, target: FloatArray, must_see: list[Sight], aspect: float = ASPECT
+    scene: Scene,
+    target: FloatArray,
+    must_see: list[Sight],
+    aspect: float = ASPECT,
+    robot: FloatArray | None = None,
 ) -> View:
     """Level with the target, across the arm's reach (whichever side sees more)."""
     facing = _facing(scene, must_see[-1].points)
-    occ = _Occluders(scene)
+    occ = _Occluders(scene, robot)
     points = np.vstack([m.points for m in must_see])
     best: tuple[float, View] | None = None
     for side in (90.0, -90.0):
@@ -317,8 +346,8 @@ def frame(
     if which == "top":
         return top_view(scene, target, pts, aspect)
     if which == "side":
-        return side_view(scene, target, both, aspect)
-    return best_view(scene, target, parts, aspect)
+        return side_view(scene, target, both, aspect, rob.points)
+    return best_view(scene, target, parts, aspect, robot=rob.points)
 
 
 def above_floor(look_at: FloatArray, position: FloatArray) -> FloatArray | None:

@@ -170,6 +170,7 @@ class PlanDrawing:
                 "/robot", show_axes=False, visible=self.show_robot
             )
             self.robot = RobotView(self.server, urdf, "/robot")
+            self.robot.set_see_through(self.ghost.shown)
             self.ghost.load_robot(urdf)
             self._robot_key = key
             self._set_base(scene)
@@ -193,6 +194,8 @@ class PlanDrawing:
         with self._lock:
             if key == "ghost":
                 self.ghost.set_shown(show)
+                if self.robot is not None:  # the ghost's links show through the robot
+                    self.robot.set_see_through(show)
                 if show and self.step >= 0:
                     self.ghost.show(self.step)
             else:

@@ -40,8 +40,9 @@ log = logging.getLogger(__name__)
 #: Spacing of the reach sample on a surface (m), and the most points it takes.
 SPACING_M = 0.03
 MAX_POINTS = 6000
-#: The shading sits this far off the surface, towards the robot (m).
-LIFT_M = 0.003
+#: The shading sits this far off the surface, towards the robot (m): more than its dots' radius,
+#: which always face the camera and would otherwise dip into the surface.
+LIFT_M = 0.008
 
 
 def _solver(scene: Scene, cache: OrderedDict[Hashable, IKSolver] | None = None) -> IKSolver:
@@ -313,7 +314,7 @@ class ReachView:
         if len(pts):
             self.cloud = self.server.scene.add_point_cloud(
                 "/reach/ok", pts.astype(np.float32), palette.REACH_OK,
-                point_size=0.4 * SPACING_M, point_shape="circle", precision="float32",
+                point_size=0.35 * SPACING_M, point_shape="circle", precision="float32",
             )  # fmt: skip
 
     def wait(self, timeout: float = 10.0) -> ReachSample | None:

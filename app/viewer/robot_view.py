@@ -24,6 +24,9 @@ from app.viewer.palette import RGB
 
 #: The opacity of a dimmed robot (the previous plan, while a new one is computed).
 DIMMED_OPACITY = 0.35
+#: The robot's opacity while the fields-off ghost is shown beside it (the ghost's links
+#: stay visible where the two overlap).
+SEE_THROUGH_OPACITY = 0.55
 
 
 class RobotView:
@@ -53,6 +56,7 @@ class RobotView:
         )
         self.opacity = opacity
         self._dimmed = False
+        self._see_through = False
         geometry = self.urdf._urdf.scene.geometry
         parents = self.urdf._urdf.scene.graph.transforms.parents
         #: every mesh handle with its link and own colour
@@ -105,12 +109,22 @@ class RobotView:
             self._dimmed = dimmed
             self._apply()
 
+    def set_see_through(self, on: bool) -> None:
+        """Translucent while something is drawn inside it (the fields-off ghost)."""
+        if on != self._see_through:
+            self._see_through = on
+            self._apply()
+
     def _apply(self) -> None:
         for handle, link, own in self.meshes:
             rgb = self._red_rgb if link in self._red else own
             alpha = self.opacity
-            if self._dimmed:
-                alpha = min(DIMMED_OPACITY, alpha if alpha is not None else 1.0)
+            for on, most in (
+                (self._see_through, SEE_THROUGH_OPACITY),
+                (self._dimmed, DIMMED_OPACITY),
+            ):
+                if on:
+                    alpha = min(most, alpha if alpha is not None else 1.0)
             if self._shown.get(id(handle)) != (rgb, alpha):
                 handle.color = rgb
                 handle.opacity = alpha
@@ -121,4 +135,9 @@ class RobotView:
         return self._red
 
     def remove(self) -> None:
-        self.urdf.remove()
+        """Remove the drawing: its root frames, which take every link and mesh along
+        (ViserUrdf's own remove visits each child again, warning for each)."""
+        for name in ("_visual_root_frame", "_collision_root_frame"):
+            root = getattr(self.urdf, name, None)
+            if root is not None:
+                root.remove()
