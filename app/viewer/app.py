@@ -77,13 +77,13 @@ class Controls:
 
 
 def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) -> Controls:
-    """The panel's layout: playback, status, view and legend and the fields-off plan on
-    top, then tabs for editing, the parameters and the exports."""
+    """The panel's layout: playback, status, the view (camera and legend) and the
+    fields-off plan on top, then tabs for editing, the parameters and the exports."""
     gui = server.gui
     playback_c = playback.build(gui, actions)
     status_c = status.build(gui, actions)
-    compare_c = compare.build(gui, actions)
     view_c = view_controls.build(gui, actions)
+    compare_c = compare.build(gui, actions)
     tabs = gui.add_tab_group()
     with tabs.add_tab("Edit", viser.Icon.PENCIL):
         scene_c = scene_controls.build(gui, actions, scene)

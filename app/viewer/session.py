@@ -28,7 +28,7 @@ import dataclasses
 import logging
 import threading
 import time
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -56,6 +56,16 @@ def describe_error(e: BaseException) -> str:
     """The message a user sees for an exception (:func:`ff3d.errors.report`: input
     errors as they are; a bug as a short note, its traceback in the server log)."""
     return report(e, log)
+
+
+def call_each(listeners: Sequence[Callable[..., object]], *args: Any) -> None:
+    """Call every listener with ``args``; a listener's bug is logged and the others still
+    run (a drawing bug must not stop a worker, nor undo an edit)."""
+    for cb in list(listeners):
+        try:
+            cb(*args)
+        except Exception as e:
+            describe_error(e)
 
 
 def validate_scene(scene: Scene) -> None:
@@ -208,11 +218,7 @@ class Session:
         self._stage_listeners.append(listener)
 
     def _enter(self, gen: int, stage: Stage) -> None:
-        for cb in list(self._stage_listeners):
-            try:
-                cb(gen, stage)
-            except Exception as e:  # a drawing bug must not stop the worker
-                describe_error(e)
+        call_each(self._stage_listeners, gen, stage)
 
     # -- editing -----------------------------------------------------------------------
     def edit(
@@ -293,11 +299,7 @@ class Session:
         return self._generation
 
     def _notify_scene(self, scene: Scene, gen: int) -> None:
-        for cb in list(self._scene_listeners):
-            try:
-                cb(scene, gen)
-            except Exception as e:  # a listener's bug must not undo the edit
-                describe_error(e)
+        call_each(self._scene_listeners, scene, gen)
 
     # -- waiting (tests, measurements) --------------------------------------------------
     def wait(
@@ -483,8 +485,4 @@ class Session:
         return True
 
     def _emit(self, result: PlanResult, what: str) -> None:
-        for cb in list(self._listeners):
-            try:
-                cb(result, what)
-            except Exception as e:  # a drawing bug must not stop the planner
-                describe_error(e)
+        call_each(self._listeners, result, what)
