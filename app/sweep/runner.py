@@ -22,7 +22,7 @@ from app.api.planning import ItemResult
 from app.sweep.backends import Backend
 from app.sweep.sampler import Point, point_doc, points
 from app.sweep.spec import Sweep
-from app.sweep.task import PlanTask, outcome, pack_robot, robot_name
+from app.sweep.task import PlanTask, outcome, robot_files, with_fields
 from ff3d.errors import InputError, report
 
 log = logging.getLogger("ff3d.sweep")
@@ -101,6 +101,8 @@ class SweepRun:
         self.state = "queued"
         self._cancel = cancel if cancel is not None else threading.Event()
         self._lock = threading.Lock()
+        # a swept robot has its own default links: they are not written out for it
+        self._robot_swept = any(a.paths[0][:2] == ("robot", "urdf") for a in sweep.axes)
         self._pending: dict[Future[ItemResult], tuple[int, int]] = {}
         self._retry: list[int] = []  # plans whose worker died once, to run again alone
         self._t0: float | None = None
@@ -132,8 +134,12 @@ class SweepRun:
         doc = point_doc(self.sweep, p)
         request = {"scene": doc, "summary_only": not self.sweep.keep_plans}
         request["verify"] = self.sweep.verify
-        robot = pack_robot(robot_name(doc)) if self.backend.ships_robot else None
-        return PlanTask(p.index, request, robot)
+        entry = self.sweep.scenes[p.scene]
+        files = robot_files(doc, entry.base)
+        here = files is None or (not self.backend.ships_robot and files.here())
+        if not here and not self._robot_swept:
+            request["scene"] = with_fields(doc, entry.complete)
+        return PlanTask(p.index, request, None if here else files)
 
     def _set(self, i: int, status: str, error: str, summary: dict[str, Any]) -> None:
         row = base_row(self.sweep, self.points[i]) | {"status": status, "error": error}

@@ -58,11 +58,13 @@ class SceneEntry:
             that it plans anywhere.
         complete: the validated scene written back (every default filled in): where a
             key the document leaves to the defaults is found.
+        base: the scene's folder (where a ``.urdf`` file it names is, on this machine).
     """
 
     label: str
     doc: Mapping[str, Any]
     complete: Mapping[str, Any]
+    base: str = ""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -153,7 +155,7 @@ def read_scene_entry(doc: Mapping[str, Any], label: str, base: Path) -> SceneEnt
     current = upgrade_v1(doc) if doc.get("format") == FORMAT_V1 else dict(doc)
     inlined = _inline_meshes(current, base, label)
     scene = scene_from_dict(inlined, source=label, base_dir=base)
-    return SceneEntry(label=label, doc=inlined, complete=scene_to_dict(scene))
+    return SceneEntry(label=label, doc=inlined, complete=scene_to_dict(scene), base=str(base))
 
 
 def _scenes(

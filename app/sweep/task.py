@@ -4,8 +4,9 @@ the row the driver makes of its answer.
 A :class:`PlanTask` is self-contained: the scene document (its meshes inlined by
 :mod:`app.sweep.spec`) and the robot's files (:class:`RobotFiles`: the URDF and any
 mesh it names) travel with it, so that a worker on another machine needs ff3d installed
-and nothing else (no shared file system). The worker (:func:`run_task`) stages the robot
-into its robot cache unless it has the very same robot in its own ``robots/``, then plans
+and nothing else (no shared file system). The worker (:func:`run_task`) uses its own
+``robots/`` when it has the very same robot there, else puts the robot into the scene
+inline (``robot.urdf_text`` and ``meshes``, which the scene reader stages), then plans
 through the REST API's :func:`app.api.planning.plan_item` (the same validation, limits
 and errors as ``POST /plan``) and answers the plan's JSON: the summary, or the whole plan
 when the sweep keeps plans. The driver turns that into a row (:func:`row_of`).
@@ -13,6 +14,7 @@ when the sweep keeps plans. The driver turns that into a row (:func:`row_of`).
 
 from __future__ import annotations
 
+import base64
 import functools
 import json
 from collections.abc import Mapping
@@ -23,7 +25,7 @@ from typing import Any
 from app.api.errors import InvalidScene
 from app.api.planning import ItemResult, plan_item
 from app.api.settings import PlanLimits
-from ff3d.errors import InputError, RobotModelError
+from ff3d.errors import RobotModelError
 
 #: The robot a scene gets without ``robot.urdf`` (the scene reader's default).
 DEFAULT_ROBOT = "denso_vs6556"
@@ -35,40 +37,34 @@ STATUSES = ("ok", "collision", "ik_failure", "invalid", "error", "cancelled")
 
 @dataclass(frozen=True)
 class RobotFiles:
-    """A robot as data: its reference in the scene (``robot.urdf``), the URDF's bytes
-    with mesh URIs rewritten to names among ``files``, and those files."""
+    """A robot as data: its name in the scene (``robot.urdf``), the URDF's bytes with
+    mesh URIs rewritten to names among ``files``, and those files."""
 
     name: str
     urdf: bytes
     files: tuple[tuple[str, bytes], ...] = ()
 
-    def local_reference(self) -> str:
-        """What the scene's ``robot.urdf`` should say on this machine: the same name
-        when this machine's ``robots/`` has the very same URDF (and it names no mesh),
-        else the reference of a staged copy (:func:`ff3d.robot.stage_inline_robot`).
-
-        Raises:
-            RobotModelError: the files are not a usable robot.
-        """
+    def here(self) -> bool:
+        """Whether this machine's ``robots/`` has this very robot (same URDF, no mesh)."""
         from ff3d.data import robot_urdf
         from ff3d.errors import DataPathError
 
-        if not self.files and not self.name.startswith("@"):
-            try:
-                if robot_urdf(self.name).read_bytes() == self.urdf:
-                    return self.name
-            except (DataPathError, OSError):
-                pass
-        return _staged(self)
+        if self.files or self.name.lower().endswith(".urdf"):
+            return False
+        try:
+            return robot_urdf(self.name).read_bytes() == self.urdf
+        except (DataPathError, OSError):
+            return False
 
-
-@functools.lru_cache(maxsize=16)
-def _staged(robot: RobotFiles) -> str:
-    from ff3d.robot import stage_inline_robot
-
-    return stage_inline_robot(
-        robot.urdf.decode(), "robot.urdf", dict(robot.files), f"robot {robot.name!r}"
-    )
+    def section(self, robot: Mapping[str, Any]) -> dict[str, Any]:
+        """The scene's ``robot`` section for this machine: as it is when this machine has
+        the robot, else the robot inline (``urdf_text`` and ``meshes``, the scene
+        format's robot sent as data), its base, tool, home and flange kept."""
+        if self.here():
+            return dict(robot)
+        kept = {k: v for k, v in robot.items() if k not in ("urdf", "packages")}
+        meshes = {n: base64.b64encode(b).decode() for n, b in self.files}
+        return kept | {"urdf_text": self.urdf.decode(), "urdf_path": "robot.urdf", "meshes": meshes}
 
 
 @dataclass(frozen=True)
@@ -91,12 +87,12 @@ def run_task(task: PlanTask, limits: PlanLimits) -> ItemResult:
     """Plan one task in this worker; never raises (as :func:`plan_item`)."""
     request = task.request
     if task.robot is not None:
-        try:
-            ref = task.robot.local_reference()
-        except InputError as e:
-            return ItemResult.of(InvalidScene(["body", "scene", "robot", "urdf"], str(e)))
         scene = request["scene"]
-        robot = {**scene.get("robot", {}), "urdf": ref}
+        try:
+            robot = task.robot.section(scene.get("robot") or {})
+        except UnicodeDecodeError:
+            msg = f"robot {task.robot.name!r}: its URDF is not UTF-8 text"
+            return ItemResult.of(InvalidScene(["body", "scene", "robot", "urdf"], msg))
         request = {**request, "scene": {**scene, "robot": robot}}
     return plan_item(request, limits)
 
@@ -105,15 +101,47 @@ def run_task(task: PlanTask, limits: PlanLimits) -> ItemResult:
 # the driver's side: packing the robot, reading the answer
 
 
-def robot_name(doc: Mapping[str, Any]) -> str:
+def with_fields(doc: Mapping[str, Any], complete: Mapping[str, Any]) -> dict[str, Any]:
+    """``doc`` with its protected links written out (from its scene's ``complete``
+    document) when it leaves them to the default: the default links depend on the
+    robot's name, which a robot sent inline does not keep."""
+    out = dict(doc)
+    if "fields" not in out and "fields" in complete:
+        out["fields"] = complete["fields"]
+    return out
+
+
+def robot_files(doc: Mapping[str, Any], base: str | Path) -> RobotFiles | None:
+    """The robot a scene document names, as data: a robot in ``robots/`` by name, or a
+    ``.urdf`` file beside the scene (``base``) with its ``packages``; None for a robot
+    that is already inline (``urdf_text``: it travels in the document).
+
+    Raises:
+        InputError: a robot that cannot be found, or a mesh of it that cannot be read.
+    """
     robot = doc.get("robot")
-    name = robot.get("urdf") if isinstance(robot, Mapping) else None
-    return name if isinstance(name, str) else DEFAULT_ROBOT
+    robot = robot if isinstance(robot, Mapping) else {}
+    if "urdf_text" in robot:
+        return None
+    name = robot.get("urdf", DEFAULT_ROBOT)
+    if not isinstance(name, str):
+        raise RobotModelError(f"robot.urdf: expected a robot name or a .urdf file, got {name!r}")
+    if not name.lower().endswith(".urdf"):
+        return pack_robot(name)
+    from ff3d.data import MeshSearch, resolve_inside
+
+    folder = Path(base)
+    path = resolve_inside(folder, name, "URDF")
+    packages = tuple(
+        (k, resolve_inside(folder, v, f"package {k!r}"))
+        for k, v in (robot.get("packages") or {}).items()
+    )
+    return pack_urdf(name, path, path.read_bytes(), MeshSearch(path.parent, folder, packages))
 
 
 @functools.lru_cache(maxsize=16)
 def pack_robot(name: str) -> RobotFiles:
-    """The robot a scene names, as data (read once per name).
+    """A robot of ``robots/`` as data (read once per name).
 
     Raises:
         InputError: an unknown robot, or a mesh it names that cannot be read.
@@ -127,22 +155,28 @@ def pack_robot(name: str) -> RobotFiles:
         raise RobotModelError(f"{path}: cannot read: {e.strerror or e}") from None
     if b"<mesh" not in data:
         return RobotFiles(name, data)
-    return _pack_meshes(name, path, data)
+    from ff3d.data import MeshSearch, robots_dir
+
+    return pack_urdf(name, path, data, MeshSearch(path.parent, robots_dir()))
 
 
-def _pack_meshes(name: str, path: Path, data: bytes) -> RobotFiles:
-    """A URDF that names mesh files: each file read as the engine resolves it, renamed
-    ``meshes/<k>_<file name>`` in the rewritten URDF."""
+def pack_urdf(name: str, path: Path, data: bytes, search: Any) -> RobotFiles:
+    """A URDF that names mesh files, as data: each file read where the engine resolves
+    it (``search``, a :class:`ff3d.data.MeshSearch`), renamed ``meshes/<k>_<file name>``
+    in the rewritten URDF.
+
+    Raises:
+        RobotModelError: a mesh that cannot be found or read.
+    """
     from lxml import etree
 
-    from ff3d.data import MeshSearch, resolve_mesh_uri, robots_dir
+    from ff3d.data import resolve_mesh_uri
     from ff3d.errors import DataPathError
     from ff3d.robot import parse_urdf_xml
 
     root = parse_urdf_xml(data, str(path))
     files: dict[str, bytes] = {}
     seen: dict[Path, str] = {}
-    search = MeshSearch(path.parent, robots_dir())
     for mesh in root.iter("mesh"):
         uri = mesh.get("filename") or ""
         try:

@@ -15,6 +15,11 @@ import yaml
 
 from app.api.pool import WARM_UP_SCENE
 
+#: summary figures that are this machine's timings, not the plan's
+TIMINGS = frozenset(
+    {"compute_time_s", "prepare_s", "plan_s", "compile_s", "verify_time_s", "verify_s"}
+)
+
 
 def short_scene() -> dict[str, Any]:
     """The arm under a ceiling with a duct beside 0.2 m of path (a copy)."""

@@ -19,13 +19,10 @@ from ff3d import plan
 from ff3d.export import plan_summary
 from ff3d.scene import scene_from_dict
 from tests.app.conftest import wait_until
-from tests.app.sweep.conftest import short_scene, write_sweep
+from tests.app.sweep.conftest import TIMINGS, short_scene, write_sweep
 
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
 pytestmark = pytest.mark.slow
-
-#: summary figures that are this machine's timings, not the plan's
-TIMINGS = {"compute_time_s", "prepare_s", "plan_s", "compile_s", "verify_time_s", "verify_s"}
 
 
 @pytest.fixture(scope="module")
