@@ -261,7 +261,9 @@ def coverage_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
     spray = geometry.scene.spray
     spacing = c.spacing_m if c.spacing_m is not None else auto_spacing(spray)
     over = c.overspray_m if c.overspray_m is not None else (spray.width_m / 2,) * 2
-    cp = cov.generate(c, geometry, spec.surface, spacing=spacing, overspray=over, step_m=spec.spacing_m)
+    cp = cov.generate(
+        c, geometry, spec.surface, spacing=spacing, overspray=over, step_m=spec.spacing_m
+    )
     rotations = [frame_from_direction(d, x) for d, x in zip(cp.directions, cp.across)]
     return _planned(
         cp.points, rotations, cp.corners, "path.coverage",

@@ -48,13 +48,16 @@ def _samples(traj: Any) -> Any:
 def bench_coverage(repeats: int) -> dict[str, Any]:
     """Path generation, the coat of the scene's plan, and the long plan's deposit."""
     scene = load_scene(scene_file(SCENE))
+    spec = scene.path
+    assert spec is not None
     geometry = SceneGeometry(scene)
     coat_mod._auto_spacing.cache_clear()
     t = time.perf_counter()
     coat_mod.auto_spacing(scene.spray)
     auto_s = time.perf_counter() - t
-    path_s = median_time(lambda: build_path(scene.path, geometry), repeats)
+    path_s = median_time(lambda: build_path(spec, geometry), repeats)
     traj = plan(scene, prepared=prepare(scene))
+    assert traj.path.coverage is not None and traj.coat is not None
     coat_s = median_time(lambda: _coat_from_scratch(traj), repeats)
     surface = coat_mod.refined_surface(traj.path.coverage, scene.spray)
     smp = _samples(traj)
@@ -64,6 +67,7 @@ def bench_coverage(repeats: int) -> dict[str, Any]:
     dt = scene.planner.dt_s * traj.n_steps / LONG_STEPS
     long_scene = scene.replace(planner=dataclasses.replace(scene.planner, dt_s=dt))
     long = plan(long_scene, prepared=prepare(long_scene))
+    assert long.path.coverage is not None
     long_smp = _samples(long)
     long_surface = coat_mod.refined_surface(long.path.coverage, scene.spray)
 

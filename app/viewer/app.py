@@ -30,7 +30,16 @@ import viser
 
 from app.viewer import camera, plots, status
 from app.viewer.actions import Actions
-from app.viewer.controls import compare, export, obstacles, parameters, path, playback, robot
+from app.viewer.controls import (
+    compare,
+    coverage,
+    export,
+    obstacles,
+    parameters,
+    path,
+    playback,
+    robot,
+)
 from app.viewer.controls import scene as scene_controls
 from app.viewer.controls import sweep as sweep_controls
 from app.viewer.controls import view as view_controls
@@ -68,6 +77,7 @@ class Controls:
     robot: robot.RobotControls
     parameters: parameters.ParameterControls
     export: export.ExportControls
+    coverage: coverage.CoverageControls
 
     def sync(self, scene: Scene) -> None:
         """Show ``scene``'s values (quietly: not taken for the user's edits)."""
@@ -90,6 +100,8 @@ def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) ->
         path_c = path.build(server, actions)
         obstacles_c = obstacles.build(server, actions)
         robot_c = robot.build(server, actions)
+    with tabs.add_tab("Coat", viser.Icon.PAINT):
+        coverage_c = coverage.build(server, actions)
     with tabs.add_tab("Parameters", viser.Icon.ADJUSTMENTS):
         parameters_c = parameters.build(gui, actions, scene)
     with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
@@ -98,7 +110,7 @@ def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) ->
         sweep_controls.build(gui, actions)  # kept alive by its widgets' callbacks
     return Controls(
         actions.wire, playback_c, status_c, view_c, compare_c, scene_c, path_c, obstacles_c,
-        robot_c, parameters_c, export_c,
+        robot_c, parameters_c, export_c, coverage_c,
     )  # fmt: skip
 
 

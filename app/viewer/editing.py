@@ -20,6 +20,7 @@ import numpy as np
 import trimesh
 
 from app.viewer import palette
+from app.viewer.coverage_edits import carry_with_surface, to_waypoints
 from ff3d import transforms as tf
 from ff3d.errors import SceneError
 from ff3d.scene import (
@@ -167,6 +168,12 @@ def add_waypoint(scene: Scene, surface: str, point: FloatArray, after: int | Non
     if not obstacle_spec(scene, surface).work_surface:
         raise SceneError("path.surface", f"{surface!r} is not a work surface")
     path = _path(scene, surface)
+    if path.coverage is not None:
+        raise SceneError(
+            "path.coverage",
+            "this path coats a region (the Coat tab edits it); press Back to waypoints to "
+            "place waypoints instead",
+        )
     wps = list(path.waypoints)
     if path.surface != surface:
         if wps:
@@ -232,6 +239,8 @@ def delete_waypoint(scene: Scene, index: int) -> Scene:
 
 
 def clear_path(scene: Scene) -> Scene:
+    if scene.path is not None and scene.path.coverage is not None:
+        return to_waypoints(scene)
     if scene.path is None or not scene.path.waypoints:
         return scene
     return _with_points(scene, scene.path, [])
@@ -268,6 +277,8 @@ def move_obstacle(scene: Scene, name: str, T_world_obstacle: FloatArray) -> Scen
             d = None if w.direction is None else tuple(map(float, T_rel[:3, :3] @ w.direction))
             wps.append(Waypoint(point=tuple(map(float, p)), direction=d))
         out = _with_points(out, scene.path, wps)
+    if scene.path is not None and scene.path.surface == name and scene.path.coverage is not None:
+        out = out.replace(path=carry_with_surface(scene.path, old.T_world_obstacle, T_new))
     return out
 
 

@@ -55,6 +55,10 @@ KINDS: tuple[Kind, ...] = (
     Kind("reach", "Reachable area",
          "where on the work surfaces the arm can put the stream along the normal (an IK "
          "sample every 3 cm)", "dots", (palette.REACH_OK,)),
+    Kind("coat", "Coat (dry film)",
+         "a coverage path's film on its region: red thin, white on target, blue thick, grey "
+         "bare; the region outlined, its corners orange; the fields-off coat beside it",
+         "bar", palette.COAT_SCALE),
     Kind("ghost", "Robot with fields off",
          "the same path planned without force fields; red links: where it collides",
          "robot", (palette.GHOST, palette.COLLIDING), shown=False),
@@ -98,6 +102,14 @@ def _glyph(glyph: str, c: list[str]) -> str:
         return (
             f'<defs><linearGradient id="ff3d-shell">{stops}</linearGradient></defs>'
             '<ellipse cx="11" cy="7" rx="9" ry="5.5" fill="url(#ff3d-shell)" fill-opacity="0.8"/>'
+        )
+    if glyph == "bar":
+        stops = "".join(
+            f'<stop offset="{i / max(len(c) - 1, 1):g}" stop-color="{x}"/>' for i, x in enumerate(c)
+        )
+        return (
+            f'<defs><linearGradient id="ff3d-coat">{stops}</linearGradient></defs>'
+            '<rect x="1" y="3" width="20" height="8" rx="1.5" fill="url(#ff3d-coat)"/>'
         )
     if glyph == "ring":
         return (

@@ -66,6 +66,20 @@ SELECTED_WAYPOINT: RGB = (255, 150, 30)
 PATH_PREVIEW: RGB = (120, 200, 140)  # straight lines between the waypoints
 LIFT: RGB = (110, 115, 125)
 
+# -- the coat of a coverage path ---------------------------------------------------------
+#: The film thickness scale, thin to thick (matplotlib's "RdBu" at 0, 1/4, 1/2, 3/4, 1,
+#: as the plan's figure draws it): the target is the middle.
+COAT_SCALE: tuple[RGB, ...] = (
+    (103, 0, 31),
+    (229, 131, 104),
+    (246, 247, 247),
+    (104, 171, 208),
+    (5, 48, 97),
+)
+COAT_BARE: RGB = (190, 190, 185)  # no paint landed
+COAT_REGION: RGB = (25, 25, 30)  # the region's outline
+COAT_CORNER: RGB = (255, 150, 30)  # its corners' markers (the selected one's gizmo)
+
 # -- the charts and the panel ------------------------------------------------------------
 #: The six joint curves (matplotlib's first six "tab10" colours).
 JOINTS: tuple[RGB, ...] = (

@@ -115,7 +115,7 @@ class PlanResult:
 def min_waypoints_message(scene: Scene) -> str | None:
     """Why a scene's path cannot be planned yet (fewer than two waypoints), or None."""
     n = 0 if scene.path is None else len(scene.path.waypoints)
-    if n >= 2:
+    if n >= 2 or (scene.path is not None and scene.path.coverage is not None):
         return None
     return (
         f"the path has {n} waypoint{'s' if n != 1 else ''}: click a work surface to add "

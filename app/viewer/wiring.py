@@ -151,15 +151,21 @@ class Wiring:
 
     # -- the 3D view ---------------------------------------------------------------------
     def on_scene_click(
-        self, scene: viser.SceneApi, fn: Callable[[np.ndarray, np.ndarray, Client], object]
+        self,
+        scene: viser.SceneApi,
+        fn: Callable[[np.ndarray, np.ndarray, Client], object],
+        modifier: Any = None,
     ) -> None:
-        """``fn(ray_origin, ray_direction, client)`` for a click in the 3D view."""
+        """``fn(ray_origin, ray_direction, client)`` for a click in the 3D view (with the
+        keys ``modifier`` held, e.g. ``"shift"``; None: a plain click)."""
 
         def clicked(event: viser.SceneClickEvent) -> None:
+            if modifier is not None and event.modifier != modifier:
+                return  # a plain click is not this one's
             o, d = np.asarray(event.ray_origin), np.asarray(event.ray_direction)
             self.attempt("Click in the view", event.client, lambda: fn(o, d, event.client))
 
-        scene.on_click()(clicked)
+        scene.on_click(modifier=modifier)(clicked)
 
     def on_drag(
         self,

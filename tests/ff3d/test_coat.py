@@ -355,7 +355,9 @@ def test_the_plan_json_csv_and_summary_carry_the_coat(planned: Any) -> None:
     assert np.shape(m["vertices"]) == (V, 3) and np.shape(m["faces"])[1] == 3
     assert len(m["dry_um"]) == V and len(m["in_region"]) == V
     assert max(max(f) for f in m["faces"]) == V - 1
-    assert coat["mean_um"] == pytest.approx(float(np.mean(np.array(m["dry_um"])[m["in_region"]])), rel=0.05)
+    assert coat["mean_um"] == pytest.approx(
+        float(np.mean(np.array(m["dry_um"])[m["in_region"]])), rel=0.05
+    )
     assert d["summary"]["coat"] == {k: v for k, v in coat.items() if k != "map"}
     assert "map" not in plan_to_dict(planned, coat_map=False)["coat"]
     rows = list(csv.reader(io.StringIO(joints_csv_bytes(planned).decode())))

@@ -23,7 +23,11 @@ from ff3d.scene import Scene
 from ff3d.scene.params import Group, Param, get_value, group, param
 
 #: The folders, in order, and the groups of rows each holds.
-FOLDERS: tuple[tuple[str, Group], ...] = (("Planner", "planner"), ("Stream", "stream"))
+FOLDERS: tuple[tuple[str, Group], ...] = (
+    ("Planner", "planner"),
+    ("Stream", "stream"),
+    ("Spray", "spray"),
+)
 LINKS_FOLDER = "Protected links"
 
 #: An input's key: the row's path and, for a field row, the protected link's name.
