@@ -405,10 +405,10 @@ class Session:
 
     def _check_loop(self) -> None:
         while (job := self._next_check()) is not None:
+            if job.verify_state == "pending":
+                self._verify(job)  # first: the plan on screen, exactly checked, then the rest
             if self.compare_enabled and job.compare is None and not self._compare(job):
                 continue  # superseded meanwhile
-            if job.verify_state == "pending":
-                self._verify(job)
             if job.compare_state == "pending" and not self._superseded(job.generation):
                 self._verify_compare(job.generation)
 
