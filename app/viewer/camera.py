@@ -369,6 +369,12 @@ def above_floor(look_at: FloatArray, position: FloatArray) -> FloatArray | None:
     return np.array([t[0] + horizontal * h[0], t[1] + horizontal * h[1], floor])
 
 
+#: Where viser's client puts its camera before the server's initial camera applies.
+VISER_START_POSITION = (3.0, 3.0, 3.0)
+#: How long a new tab is framed again as it starts up (s).
+SETTLE_S = 8.0
+
+
 def fov_for(aspect: float) -> float:
     """The vertical field of view (rad) for a view ``aspect`` times as wide as high: at
     least :data:`FOV_Y`, and wider for a narrow view so that it still spans
@@ -404,21 +410,24 @@ class Cameras:
         ).start()
 
     def _settle(self, client: viser.ClientHandle) -> None:
-        """A new tab opens on the initial camera, framed for :data:`ASPECT`: once it is
-        there, frame the scene for its own aspect (unless its user moved it first), and
-        from then on keep its camera above the floor (not before: a tab starting up
-        reports cameras of its own)."""
-        deadline = time.monotonic() + 10.0
+        """Frame a new tab for its own aspect, and again whenever that changes while the
+        tab starts up (its canvas takes its size; it may also apply the initial camera
+        late, or fall back to viser's own start-up camera), for :data:`SETTLE_S`; then
+        keep its camera above the floor (not before: a tab starting up reports cameras
+        of its own)."""
+        deadline = time.monotonic() + SETTLE_S
+        framed: float | None = None  # the aspect last framed for
         try:
             while time.monotonic() < deadline and client.client_id in self.server.get_clients():
-                time.sleep(0.1)
-                view, make = self.view, self._make
-                if view is None or make is None or client.camera.update_timestamp == 0.0:
+                time.sleep(0.25)
+                if client.camera.update_timestamp == 0.0 or self._make is None:
                     continue
-                if np.linalg.norm(client.camera.position - view.position) < 0.01:
-                    if abs(client.camera.aspect - ASPECT) > 0.02:
-                        self.show(make, client)
-                    return
+                aspect = round(float(client.camera.aspect), 2)
+                at = np.asarray(client.camera.position)
+                lost = np.linalg.norm(at - np.asarray(VISER_START_POSITION)) < 0.01
+                if aspect != framed or lost:
+                    self.show(self._make, client, default=False)
+                    framed = aspect
         except Exception:  # the tab went meanwhile
             return
         finally:
@@ -432,11 +441,20 @@ class Cameras:
             with contextlib.suppress(Exception):  # the tab may have gone meanwhile
                 cam.position = p
 
-    def show(self, make: Callable[[float], View], client: viser.ClientHandle | None = None) -> View:
+    def show(
+        self,
+        make: Callable[[float], View],
+        client: viser.ClientHandle | None = None,
+        *,
+        default: bool = True,
+    ) -> View:
         """Move ``client``'s camera, or every tab's and the initial one, to the view
-        ``make(aspect)`` makes for each tab's own aspect; returns the default one."""
-        view = make(ASPECT)
+        ``make(aspect)`` makes for each tab's own aspect; returns the view sent (for
+        ``client``) or the default-aspect one. ``default=False`` computes only the
+        client's."""
+        view = make(ASPECT) if default or client is None else None
         if client is None:
+            assert view is not None
             self.view, self._make = view, make
             cam = self.server.initial_camera
             cam.position = np.asarray(view.position, dtype=np.float64)
@@ -444,7 +462,7 @@ class Cameras:
             clients = list(self.server.get_clients().values())
         else:
             clients = [client]
-        views: dict[float, View] = {ASPECT: view}
+        views: dict[float, View] = {} if view is None else {ASPECT: view}
         for c in clients:
             with contextlib.suppress(Exception):  # the tab may have gone meanwhile
                 aspect = round(float(c.camera.aspect), 2)
@@ -455,4 +473,7 @@ class Cameras:
                     c.camera.fov = fov_for(aspect)
                     c.camera.position = v.position
                     c.camera.look_at = v.look_at
-        return view
+                if client is not None:
+                    return v
+        assert view is not None or views
+        return view if view is not None else next(iter(views.values()))
