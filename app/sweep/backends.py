@@ -32,6 +32,10 @@ log = logging.getLogger("ff3d.sweep")
 #: What a worker runs for one task (:func:`app.sweep.task.run_task`; tests give others).
 TaskFn = Callable[[PlanTask, PlanLimits], ItemResult]
 
+#: Ray: cancels sent to the tasks that have not ended, and the wait between them (s).
+CANCEL_ROUNDS = 4
+CANCEL_WAIT_S = 1.0
+
 #: How to install what a sweep on Ray needs.
 RAY_HINT = "pip install -e '.[ray]'"
 
@@ -138,11 +142,17 @@ class RayBackend:
 
         with self._lock:
             refs = [self._refs[f] for f in futures if f in self._refs]
-        for ref in refs:
-            try:
-                ray.cancel(ref, force=True)
-            except Exception as e:  # already finished, or its worker is gone
-                log.debug("ray.cancel: %s", e)
+        # a cancel that meets a task on its way to a worker can be lost (it then runs to
+        # its end): cancel again what has not ended a moment later, a few times
+        for _ in range(CANCEL_ROUNDS):
+            for ref in refs:
+                try:
+                    ray.cancel(ref, force=True)
+                except Exception as e:  # already finished, or its worker is gone
+                    log.debug("ray.cancel: %s", e)
+            if not refs:
+                break
+            _, refs = ray.wait(refs, num_returns=len(refs), timeout=CANCEL_WAIT_S)
 
     def death(self, error: BaseException) -> str | None:
         from ray import exceptions as rx
