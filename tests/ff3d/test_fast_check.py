@@ -338,6 +338,60 @@ def test_fast_check_equals_the_twin_on_every_shipped_scene(name: str, fields: bo
         np.testing.assert_allclose(back.clearance_by_class[c][::-1], a, rtol=0, atol=1e-9)
 
 
+def test_mesh_bodies_equal_the_twin(tmp_path: Any, rng: np.random.Generator) -> None:
+    # links whose collision geometry is a mesh (BVH against BVH), sweeping through a
+    # probe and a post: the same as FCL's mesh-against-mesh distances
+    import dataclasses
+
+    from ff3d.robot import CollisionShape
+
+    ball, brick = tmp_path / "ball.stl", tmp_path / "brick.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=0.06).export(ball)
+    trimesh.creation.box(extents=[0.09, 0.09, 0.25]).export(brick)
+    scene = _probe_scene([0.3, 0.3, 0.3])
+    prep0 = prepare(scene)
+    robot = prep0.robot
+    shapes = [
+        CollisionShape(robot.link_index("link5"), "mesh", (1.0, 1.0, 1.0), np.eye(4), ball),
+        CollisionShape(
+            robot.link_index("link3"),
+            "mesh",
+            (1.0, 1.0, 1.0),
+            tf.make_pose(np.eye(3), [0, 0, 0.12]),
+            brick,
+        ),
+        *[
+            c
+            for c in robot.collision
+            if c.link not in (robot.link_index("link5"), robot.link_index("link3"))
+        ],
+    ]
+    robot = dataclasses.replace(robot, collision=tuple(shapes))
+    q0 = robot.random_configurations(1, rng)[0]
+    q = q0 + np.linspace(0, 1, 25)[:, None] * rng.normal(scale=0.15, size=6)
+    T5 = robot.fk(q[12])[robot.link_index("link5")]
+    prep = prepare(scene.with_obstacle_pose("probe", T5 @ tf.make_pose(np.eye(3), [0.2, 0.0, 0.0])))
+    prep = dataclasses.replace(prep, robot=robot)
+    traj = _trajectory(prep, q)
+    _same_as_twin(traj, prep, verify(traj, prep), verify_reference(traj, prep, exhaustive=True))
+
+
+def test_chunks_carry_the_state(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the compiled loop runs chunk by chunk, its bounds, hints and inside states carried
+    # over: chunks of 7 steps give what one chunk gives
+    import ff3d.verification as V
+
+    scene = load_scene(scenes_dir() / "case1_ceiling.yaml")
+    prep = prepare(scene)
+    traj = plan(scene, prepared=prep)
+    whole = verify(traj, prep)
+    monkeypatch.setattr(V, "CHUNK_STEPS", 7)
+    chunked = verify(traj, prep)
+    for c, a in whole.clearance_by_class.items():
+        np.testing.assert_allclose(chunked.clearance_by_class[c], a, rtol=0, atol=1e-9)
+    assert chunked.collisions == whole.collisions
+
+
 def _reversed(traj: Trajectory) -> Trajectory:
     import dataclasses
 
