@@ -135,11 +135,11 @@ class WorkStatus:
             if self._closed:
                 return w
             if w != self.work:
-                self.work = w
                 self.line.content = _html(w)
                 set_value(self.bar, w.percent)
                 self.bar.animated = w.animated
                 self.bar.color = _COLOURS[w.kind][1]
+                self.work = w  # last: what is shown is all of it
             if w.kind in ("compiling", "starting") and self._ticker is None:
                 self._ticker = threading.Thread(target=self._tick, name="ff3d-work", daemon=True)
                 self._ticker.start()
