@@ -25,8 +25,11 @@ parallel over chunks of the samples.
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -304,14 +307,48 @@ def _mesh_refined(
     return V, F, N, in_face
 
 
+#: Refined surfaces kept across layouts (an edit of the spacing or the spray's flow
+#: re-plans the same region on the same map).
+_MAPS: OrderedDict[str, RefinedSurface] = OrderedDict()
+_MAPS_KEPT = 8
+_MAPS_LOCK = threading.Lock()
+
+
+def _map_key(layout: CoverageLayout, W: float, lo: FloatArray, hi: FloatArray) -> str:
+    """What a map depends on: the patch, the region, its bounds and the spray width."""
+    h = hashlib.sha1(repr((type(layout.patch).__name__, W, lo.tolist(), hi.tolist())).encode())
+    for v in vars(layout.patch).values():
+        if isinstance(v, np.ndarray):
+            h.update(np.ascontiguousarray(v).tobytes())
+        elif isinstance(v, trimesh.Trimesh):
+            h.update(np.ascontiguousarray(v.vertices).tobytes())
+            h.update(np.ascontiguousarray(v.faces).tobytes())
+        else:
+            h.update(repr(v).encode())
+    for P in layout.region.polygons:
+        h.update(np.ascontiguousarray(P).tobytes())
+    if layout.region.faces is not None:
+        h.update(layout.region.faces.tobytes())
+    return h.hexdigest()
+
+
 def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurface:
-    """The work surface around the path (its extent and a spray width more each way),
-    triangulated with edges at most a tenth of the spray width (cached per layout)."""
+    """The work surface around the path (its extent and a spray width more each way,
+    rounded out to half widths), triangulated with edges at most a tenth of the spray
+    width (cached per layout, and across layouts of the same region and bounds)."""
     W = spray.width_m
     key = ("refined", W)
     if key in layout.cache:
         return layout.cache[key]
-    lo, hi = layout.extent[0] - W, layout.extent[1] + W
+    half = 0.5 * W
+    lo = np.floor((layout.extent[0] - W) / half) * half
+    hi = np.ceil((layout.extent[1] + W) / half) * half
+    mk = _map_key(layout, W, lo, hi)
+    with _MAPS_LOCK:
+        if mk in _MAPS:
+            _MAPS.move_to_end(mk)
+            layout.cache[key] = _MAPS[mk]
+            return _MAPS[mk]
     if isinstance(layout.patch, MeshPatch):
         V, F, N, in_face = _mesh_refined(layout, lo, hi, REFINE * W)
         uv = layout.patch.to2d(V)
@@ -337,6 +374,10 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
         cell=cell, origin=origin, dims=dims, start=start, items=items,
     )  # fmt: skip
     layout.cache[key] = surface
+    with _MAPS_LOCK:
+        _MAPS[mk] = surface
+        while len(_MAPS) > _MAPS_KEPT:
+            _MAPS.popitem(last=False)
     return surface
 
 
@@ -346,12 +387,32 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
 
 @nb.njit(cache=True)
 def _deposit_range(
-    k0, k1, row, verts, normals, grid, nozzle, u, ex, centre, radius, weight, model, L, reach2, prm
+    k0,
+    k1,
+    row,
+    pairs,
+    verts,
+    normals,
+    grid,
+    nozzle,
+    u,
+    ex,
+    centre,
+    radius,
+    weight,
+    model,
+    L,
+    reach2,
+    prm,
 ):  # pragma: no cover - compiled
     """Dry film (m) per vertex from samples ``k0`` to ``k1`` (excluded) added into
     ``row`` (V,): ``rate · weight`` (see the module's docstring), over the vertices in
     the grid cells within each sample's search radius of its centre (``reach2``: the
-    square of the model's support radius at the nominal standoff ``L``)."""
+    square of the model's support radius at the nominal standoff ``L``).
+
+    With ``row`` empty, each (sample, vertex, film) goes into ``pairs`` = ``(sample
+    (n,), vertex (n,), film (n,), count (1,))`` instead (:func:`deposit_pairs`); the
+    count goes on past ``n``, so that a caller sees when the arrays were too short."""
     origin, cell, dims, start, items = grid
     for k in range(k0, k1):
         ux, uy, uz = u[k, 0], u[k, 1], u[k, 2]
@@ -396,7 +457,16 @@ def _deposit_range(
                         if cos_t <= 0.0:
                             continue
                         cos_a = w / d
-                        row[v] += q * (L * L / d2) * cos_t / (cos_a * cos_a * cos_a) * weight[k]
+                        val = q * (L * L / d2) * cos_t / (cos_a * cos_a * cos_a) * weight[k]
+                        if row.shape[0]:
+                            row[v] += val
+                        else:
+                            n = pairs[3][0]
+                            if n < pairs[0].shape[0]:
+                                pairs[0][n] = k
+                                pairs[1][n] = v
+                                pairs[2][n] = val
+                            pairs[3][0] = n + 1
 
 
 @nb.njit(cache=True, parallel=True)
@@ -408,10 +478,11 @@ def _deposit_parallel(
     V = verts.shape[0]
     S = nozzle.shape[0]
     acc = np.zeros((n_chunks, V))
+    none = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64))
     for c in nb.prange(n_chunks):
         _deposit_range(
-            c * S // n_chunks, (c + 1) * S // n_chunks, acc[c], verts, normals, grid, nozzle,
-            u, ex, centre, radius, weight, model, L, reach2, prm,
+            c * S // n_chunks, (c + 1) * S // n_chunks, acc[c], none, verts, normals,
+            grid, nozzle, u, ex, centre, radius, weight, model, L, reach2, prm,
         )  # fmt: skip
     out = np.zeros(V)
     for c in range(n_chunks):
@@ -423,7 +494,7 @@ def _deposit_parallel(
 class Samples:
     """The spray's poses the deposit sums (S samples): ``nozzle``, ``u`` (unit stream
     direction), ``ex`` (unit nozzle x axis, normal to u), ``centre`` (the spot), the
-    search ``radius`` (m) and the ``weight`` (s) of each."""
+    search ``radius`` (m), the ``weight`` (s) of each and the ``step`` it is part of."""
 
     nozzle: FloatArray
     u: FloatArray
@@ -431,6 +502,7 @@ class Samples:
     centre: FloatArray
     radius: FloatArray
     weight: FloatArray
+    step: NDArray[np.int64]
 
     @property
     def spray_time_s(self) -> float:
@@ -465,7 +537,7 @@ def samples(
     on = np.nonzero(np.asarray(spray_on[:-1], dtype=bool))[0]
     if len(on) == 0:
         z = np.zeros((0, 3))
-        return Samples(z, z, z, z, np.zeros(0), np.zeros(0))
+        return Samples(z, z, z, z, np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64))
     step = SUBSTEP * spray.width_m
     move = np.maximum(
         np.linalg.norm(spot[on + 1] - spot[on], axis=1),
@@ -490,7 +562,7 @@ def samples(
     tilt = np.arccos(np.clip(np.einsum("ij,ij->i", u, R_planned[k, :, 2]), -1.0, 1.0))
     reach = d * math.sin(alpha) / np.maximum(np.cos(tilt + alpha), 0.1)
     radius = (1.2 if curved else 1.0) * reach + 0.5 * REFINE * spray.width_m
-    return Samples(noz, u, ex, centre, radius, np.repeat(dt / parts, parts))
+    return Samples(noz, u, ex, centre, radius, np.repeat(dt / parts, parts), k)
 
 
 def deposit(
@@ -507,18 +579,52 @@ def deposit(
     the choice), one after another otherwise."""
     if len(s.weight) == 0:
         return np.zeros(len(surface.vertices))
+    args = _kernel_args(surface, spray, stream_length_m, s)
+    threads = nb.get_num_threads()
+    if threads > 1 and (len(s.weight) >= PARALLEL_SAMPLES if parallel is None else parallel):
+        kernel: Any = _deposit_parallel  # numba's stubs do not count *args
+        return np.asarray(kernel(*args, 4 * threads))
+    row = np.zeros(len(surface.vertices))
+    _deposit_range(0, len(s.weight), row, _no_pairs(), *args)
+    return row
+
+
+def _kernel_args(
+    surface: RefinedSurface, spray: SprayConfig, stream_length_m: float, s: Samples
+) -> tuple[Any, ...]:
+    """:func:`_deposit_range`'s arguments after the samples' range and the outputs."""
     model, prm = model_params(spray)
     grid = (surface.origin, surface.cell, surface.dims, surface.start, surface.items)
-    args = (
+    return (
         surface.vertices, surface.normals, grid, s.nozzle, s.u, s.ex, s.centre, s.radius,
         s.weight, model, float(stream_length_m), support_radius(spray) ** 2, prm,
     )  # fmt: skip
-    threads = nb.get_num_threads()
-    if threads > 1 and (len(s.weight) >= PARALLEL_SAMPLES if parallel is None else parallel):
-        return np.asarray(_deposit_parallel(*args, 4 * threads))
-    row = np.zeros(len(surface.vertices))
-    _deposit_range(0, len(s.weight), row, *args)
-    return row
+
+
+def _no_pairs() -> tuple[Any, ...]:
+    """What :func:`_deposit_range` writes no pairs into (the film goes to its row)."""
+    return (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64))
+
+
+def deposit_pairs(
+    surface: RefinedSurface, spray: SprayConfig, stream_length_m: float, s: Samples
+) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
+    """Every sample's film at every vertex it reaches: ``(sample, vertex, film (m))``,
+    each ``(n,)`` (the deposit is their sum per vertex; the speed control weighs each
+    step's part of it, :func:`coat_speed_schedule`)."""
+    cap = max(1024, 256 * len(s.weight))
+    args = _kernel_args(surface, spray, stream_length_m, s)
+    while True:
+        pairs = (
+            np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64), np.empty(cap),
+            np.zeros(1, dtype=np.int64),
+        )  # fmt: skip
+        if len(s.weight):
+            _deposit_range(0, len(s.weight), np.zeros(0), pairs, *args)
+        n = int(pairs[3][0])
+        if n <= cap:
+            return pairs[0][:n], pairs[1][:n], pairs[2][:n]
+        cap = n
 
 
 # ---------------------------------------------------------------------------------------
@@ -533,6 +639,8 @@ class Coat:
         spray: the model it was laid with.
         surface: the refined work surface.
         dry_m: ``(V,)`` dry film thickness per vertex, m.
+        samples: the spray's poses it was laid from; stream_length_m: the nominal
+            standoff.
         spray_time_s: how long the spray was on. cycle_time_s: the plan's duration.
         sprayed_m3: the dry volume that left the gun towards the surface, Q x spray time.
         spacing_m, passes: the raster's.
@@ -543,6 +651,8 @@ class Coat:
     spray: SprayConfig
     surface: RefinedSurface
     dry_m: FloatArray
+    samples: Samples
+    stream_length_m: float
     spray_time_s: float
     cycle_time_s: float
     sprayed_m3: float
@@ -628,6 +738,8 @@ def compute_coat(
         spray=spray,
         surface=surface,
         dry_m=dry,
+        samples=s,
+        stream_length_m=stream_length_m,
         spray_time_s=s.spray_time_s,
         cycle_time_s=dt * max(len(spot) - 1, 0),
         sprayed_m3=spray.dry_rate_m3_s * s.spray_time_s,
@@ -638,19 +750,140 @@ def compute_coat(
     )
 
 
+# ---------------------------------------------------------------------------------------
+# planning with the coat in mind
+
+#: The speed control re-plans this many times (docs/coverage.md: a third changes the
+#: share within tolerance by less than 0.1 %).
+COAT_SPEED_ITERATIONS = 2
+
+
+#: The speed control's smoothing: the weight of the speed's change from step to step
+#: against the film's error over the region (a fraction of its area times target²).
+COAT_SPEED_SMOOTHING = 0.002
+
+#: Each inner least-squares solve of the bounded problem stops after this many LSMR
+#: iterations (the speed is smooth; more iterations change the film by far less than
+#: the tolerance, and cost seconds).
+LSMR_MAXITER = 100
+
+
+def _runs(on: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``(T - 1,)``: whether steps k and k+1 are in one run of ``on``."""
+    return np.asarray(on[:-1] & on[1:], dtype=bool)
+
+
+def coat_speed_schedule(
+    coat: Coat,
+    s: FloatArray,
+    spray_on: NDArray[np.bool_],
+    speed: float,
+    dt: float,
+    length: float,
+    lo: float,
+    hi: float,
+) -> FloatArray:
+    """The arc lengths ``(T',)`` of a new plan of the same path whose spot speed makes
+    up for the coat this plan (steps at ``s`` (T,)) laid.
+
+    A step's film is proportional to the time it spends per metre of path, ``g = 1/f``
+    (``f`` its speed as a fraction of ``speed``): with ``A[v, k]`` step k's film at the
+    region's vertex v per unit of ``g_k`` (this plan's film over its ``g``), the
+    spraying steps' ``g`` minimise ``Σ_v w_v (Σ_k A[v, k] g_k − target)² + λ Σ_k
+    (g_k+1 − g_k)²`` (``w_v`` the vertex's area in the region, λ
+    :data:`COAT_SPEED_SMOOTHING` × Σw × target², the second sum within each pass) with
+    ``1/hi <= g <= 1/lo`` (bounded linear least squares). The spray-off steps keep their
+    speed. The new speed is then integrated from 0 (``s' = s + speed f(s) dt``) to the
+    path's ``length``."""
+    from scipy.optimize import lsq_linear
+    from scipy.sparse import coo_matrix, vstack
+
+    T = len(s)
+    f = np.ones(T)
+    if T > 1:
+        f[:-1] = np.diff(s) / (speed * dt)
+        f[-1] = f[-2]
+    surf = coat.surface
+    smp, vtx, film = deposit_pairs(surf, coat.spray, coat.stream_length_m, coat.samples)
+    rows = np.cumsum(surf.in_region) - 1
+    keep = surf.in_region[vtx]
+    step = coat.samples.step[smp[keep]]
+    on = np.asarray(spray_on, dtype=bool)
+    free = on & (np.bincount(step, minlength=T)[:T] > 0)
+    if not free.any():
+        return np.asarray(s, dtype=np.float64)
+    col = np.cumsum(free) - 1
+    w = np.sqrt(surf.weight[surf.in_region])
+    A = coo_matrix(
+        (film[keep] * 1e6 * f[step] * w[rows[vtx[keep]]], (rows[vtx[keep]], col[step])),
+        shape=(int(surf.in_region.sum()), int(free.sum())),
+    ).tocsr()
+    target = coat.spray.target_dry_um
+    pairs = np.flatnonzero(_runs(free))
+    lam = COAT_SPEED_SMOOTHING * float(surf.weight.sum()) * target**2
+    n = len(pairs)
+    D = coo_matrix(
+        (
+            np.r_[-np.ones(n), np.ones(n)],
+            (np.r_[np.arange(n), np.arange(n)], np.r_[col[pairs], col[pairs + 1]]),
+        ),
+        shape=(n, int(free.sum())),
+    )
+    M = vstack([A, math.sqrt(lam) * D]).tocsr()
+    rhs = np.r_[target * w, np.zeros(len(pairs))]
+    g = lsq_linear(
+        M, rhs, bounds=(1.0 / hi, 1.0 / lo), tol=1e-6, lsmr_tol="auto", lsmr_maxiter=LSMR_MAXITER
+    ).x
+    new = f.copy()
+    new[free] = 1.0 / g
+    out = [0.0]
+    while True:
+        nxt = out[-1] + speed * dt * float(np.interp(out[-1], s, new))
+        if nxt > length + 1e-9:
+            return np.array(out)
+        out.append(nxt)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the deposit's kernels, one after another and
+    in parallel, on a map of one triangle: the app's compile-ahead calls it."""
+    V = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
+    normals = np.tile([0.0, 0.0, -1.0], (3, 1))
+    surface = RefinedSurface(
+        vertices=V, faces=np.array([[0, 1, 2]], dtype=np.int64), normals=normals,
+        uv=V[:, :2].copy(), area=np.full(3, 1.6e-5), weight=np.full(3, 1.6e-5),
+        in_region=np.ones(3, dtype=bool), edge_m=0.0142, cell=0.05, origin=V.min(axis=0) - 1e-9,
+        dims=np.ones(3, dtype=np.int64), start=np.array([0, 3], dtype=np.int64),
+        items=np.arange(3, dtype=np.int64),
+    )  # fmt: skip
+    spray = SprayConfig()
+    s = Samples(
+        nozzle=np.array([[0.0, 0.0, -0.3]]), u=np.array([[0.0, 0.0, 1.0]]),
+        ex=np.array([[1.0, 0.0, 0.0]]), centre=np.zeros((1, 3)), radius=np.array([0.06]),
+        weight=np.array([0.1]), step=np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
+    deposit(surface, spray, 0.3, s, parallel=False)
+    deposit(surface, spray, 0.3, s, parallel=True)
+    deposit_pairs(surface, spray, 0.3, s)
+
+
 __all__ = [
+    "COAT_SPEED_ITERATIONS",
     "MODELS",
     "Coat",
     "RefinedSurface",
     "Samples",
     "auto_spacing",
+    "coat_speed_schedule",
     "compute_coat",
     "cross_profile",
     "deposit",
+    "deposit_pairs",
     "model_params",
     "profile",
     "raster_cv",
     "refined_surface",
     "samples",
     "support_radius",
+    "warm_up",
 ]

@@ -729,12 +729,15 @@ def _draw_clearance(ax: Any, plans: list) -> None:
 
 
 def coverage_keys(traj: Trajectory, *, coat_map: bool = True) -> dict[str, Any]:
-    """A coverage plan's ``spray_on`` (T,) and ``coat`` block (docs/plan-format.md),
+    """A coverage plan's ``spray_on`` (T,), its planned ``spot_speed_mps`` (T,: step k
+    to k+1; the last repeats the one before) and ``coat`` block (docs/plan-format.md),
     JSON-safe; nothing for a waypoint path."""
     if traj.coat is None:
         return {}
+    v = np.diff(traj.s) / traj.scene.planner.dt_s if traj.n_steps > 1 else np.zeros(0)
     return {
         "spray_on": [bool(x) for x in traj.spray_on],
+        "spot_speed_mps": json_safe(np.append(v, v[-1:]) if len(v) else np.zeros(traj.n_steps)),
         "coat": json_safe(traj.coat.to_dict(with_map=coat_map)),
     }
 

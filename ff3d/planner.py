@@ -33,6 +33,7 @@ from ff3d._step import (
     run_steps_nb,
 )
 from ff3d.arm import home_joints, setup_robot
+from ff3d.coat import COAT_SPEED_ITERATIONS, coat_speed_schedule
 from ff3d.errors import IKError, PlanError, SceneError
 from ff3d.field import STREAM_LINK, force_magnitude, joint_limit_torque, kernel_fields
 from ff3d.geometry import triangles_min_focal_sum
@@ -51,7 +52,6 @@ from ff3d.stream import (
     update_orientation,
 )
 from ff3d.trajectory import IKFailure, PreparedPlan, Trajectory
-
 
 #: The compiled step loop, typed loosely (numba's dispatcher takes its arguments as given).
 _STEP_LOOP: Any = run_steps_nb
@@ -132,7 +132,37 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
     prep = prepared if prepared is not None and prepared.scene is scene else prepare(scene)
     t1 = time.perf_counter()
     cfg = scene.planner
-    s, spots, R_plan = prep.path.steps(cfg.speed_mps, cfg.dt_s)
+    s = prep.path.steps(cfg.speed_mps, cfg.dt_s)[0]
+    traj, compile_s = _run(prep, s)
+    if cfg.coat_speed and traj.coat is not None:  # with the coat in mind: re-plan
+        for _ in range(COAT_SPEED_ITERATIONS):
+            s = coat_speed_schedule(
+                traj.coat, traj.s, traj.spray_on, cfg.speed_mps, cfg.dt_s,
+                prep.path.length_m, cfg.coat_speed_min, cfg.coat_speed_max,
+            )  # fmt: skip
+            if len(s) > cfg.max_steps:
+                raise SceneError(
+                    "planner.max_steps",
+                    f"the speed for the coat needs {len(s)} steps; the limit is {cfg.max_steps}",
+                )
+            traj, more = _run(prep, s)
+            compile_s += more
+    traj.prepare_s = prep.prepare_s
+    traj.compile_s = compile_s
+    traj.plan_s = time.perf_counter() - t1 - compile_s
+    traj.compute_time_s = traj.prepare_s + traj.plan_s
+    if verify:
+        from ff3d.verification import verify as run_verify
+
+        traj.verification = run_verify(traj, prep)
+    return traj
+
+
+def _run(prep: PreparedPlan, s: np.ndarray) -> tuple[Trajectory, float]:
+    """The step loop along the path at arc lengths ``s`` (T,): the trajectory, and how
+    long compiling the loop took (0 once it is compiled)."""
+    scene = prep.scene
+    spots, R_plan = prep.path.sample(s)
     spots, R_plan = np.ascontiguousarray(spots), np.ascontiguousarray(R_plan)
     args = _kernel_args(prep)
     compile_s = _compile(args, spots, R_plan, len(scene.fields))
@@ -147,16 +177,7 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
         T_flange = tf.make_pose(R_fail, nozzle) @ args[6]  # T_nozzle_flange
         error = prep.ik.error_for(status, T_flange, out["info"])
         failure = _ik_failure(prep, done, error, float(s[done]))
-    traj = _trajectory(prep, s, spots, R_plan, out, done, T, failure)
-    traj.prepare_s = prep.prepare_s
-    traj.compile_s = compile_s
-    traj.plan_s = time.perf_counter() - t1 - compile_s
-    traj.compute_time_s = traj.prepare_s + traj.plan_s
-    if verify:
-        from ff3d.verification import verify as run_verify
-
-        traj.verification = run_verify(traj, prep)
-    return traj
+    return _trajectory(prep, s, spots, R_plan, out, done, T, failure), compile_s
 
 
 def _kernel_args(prep: PreparedPlan) -> tuple:

@@ -225,6 +225,9 @@ def main() -> int:
     scene = load_scene(scene_file(DEFAULT_SCENE))
     prep = prepare(scene)
     verify(plan(scene, prepared=prep), prep)
+    from ff3d.coat import warm_up as warm_up_coat  # a coverage path's coat
+
+    warm_up_coat()
     _say(done=True, seconds=time.perf_counter() - t0, compiled=bool(said))
     return 0
 

@@ -173,6 +173,11 @@ class PlannerConfig:
         fields: False plans with the force fields switched off (the spot follows the plan
             exactly), to show what the fields avoid.
         max_steps: refuse paths longer than this many steps.
+        coat_speed: a coverage path is planned with the coat in mind: re-planned with a
+            per-step spot speed that makes up for the film where the fields tilted the
+            stream (slower where it came out thin, faster where thick; docs/coverage.md).
+        coat_speed_min, coat_speed_max: the spot speed's bounds then, as fractions of
+            ``speed_mps``.
     """
 
     speed_mps: float = 30 * MM
@@ -185,6 +190,9 @@ class PlannerConfig:
     kd: float = 6.0
     joint_limit_margin_rad: float = 0.2
     joint_limit_gain: float = 0.0
+    coat_speed: bool = False
+    coat_speed_min: float = 0.5
+    coat_speed_max: float = 1.5
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -211,6 +211,24 @@ PARAMS: tuple[Param, ...] = (
         gui_lo=0.01, gui_hi=1.0, gui_step=0.01,
     ),
     Param(
+        group="planner", key="coat_speed", label="Speed for the coat", kind="bool",
+        equation="coat: speed control",
+        doc="a coverage path's spot speed per step, set so that the film stays on target "
+        "where the fields tilt the stream (the plan is re-planned with it)",
+    ),
+    Param(
+        group="planner", key="coat_speed_min", label="Coat speed at least",
+        lo=0.05, hi=1.0, equation="coat: speed control",
+        doc="the speed control's slowest spot speed, as a fraction of v_p",
+        gui_lo=5.0, gui_hi=100.0, gui_step=5.0, display_unit="% of v_p", display_scale=100.0,
+    ),
+    Param(
+        group="planner", key="coat_speed_max", label="Coat speed at most",
+        lo=1.0, hi=10.0, equation="coat: speed control",
+        doc="the speed control's fastest spot speed, as a fraction of v_p",
+        gui_lo=100.0, gui_hi=400.0, gui_step=5.0, display_unit="% of v_p", display_scale=100.0,
+    ),
+    Param(
         group="planner", key="fields", label="Force fields on", kind="bool",
         doc="false plans with the force fields off, to show what they avoid",
     ),
@@ -228,14 +246,14 @@ PARAMS: tuple[Param, ...] = (
     ),
     Param(
         group="stream", key="shorten_m", label="Stream may shorten by", unit="m",
-        lo=0.0, hi=5.0, equation="eq. 20, variable",
+        lo=0.0, hi=0.5, equation="eq. 20, variable",
         doc="how much shorter than its nominal length the stream may become (0 and "
         "lengthen 0: a fixed stream)",
         gui_lo=0.0, gui_hi=500.0, gui_step=5.0, display_unit="mm", display_scale=1e3,
     ),
     Param(
         group="stream", key="lengthen_m", label="Stream may lengthen by", unit="m",
-        lo=0.0, hi=5.0, equation="eq. 20, variable",
+        lo=0.0, hi=0.5, equation="eq. 20, variable",
         doc="how much longer than its nominal length the stream may become",
         gui_lo=0.0, gui_hi=500.0, gui_step=5.0, display_unit="mm", display_scale=1e3,
     ),

@@ -376,3 +376,41 @@ def test_the_figure_shows_the_thickness_maps(planned: Any, planned_off: Any) -> 
     assert any(t.startswith("coat (fields on): mean") for t in titles)
     assert any(t.startswith("coat (fields off): mean") for t in titles)
     assert plan_figure_png(planned)[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_planning_with_the_coat_in_mind_holds_a_tight_tolerance(ceiling: Any) -> None:
+    """The speed control (planner.coat_speed) against the same plan at constant speed,
+    both through the real planner with the fields on: more of the region within ±5 %,
+    a lower CV, a thicker thinnest spot, the spot speed per step within its bounds and still exactly on
+    the path."""
+    from ff3d.export import coverage_keys
+    from ff3d.planner import plan
+
+    spray = dataclasses.replace(ceiling.spray, tolerance=0.05)
+    cov = dataclasses.replace(ceiling.path.coverage, spacing_m=0.054)  # not from the tolerance
+    scene = ceiling.replace(spray=spray, path=dataclasses.replace(ceiling.path, coverage=cov))
+    constant = plan(scene)
+    held = plan(scene.replace(planner=dataclasses.replace(scene.planner, coat_speed=True)))
+    a, b = constant.coat.statistics, held.coat.statistics
+    assert held.completed and b["within_tolerance_frac"] > a["within_tolerance_frac"] + 0.002
+    assert b["cv"] < 0.95 * a["cv"] and b["min_um"] > a["min_um"] + 0.5
+    v = held.spot_speed()  # measured: the spots projected back onto the path
+    v0 = scene.planner.speed_mps
+    lo, hi = scene.planner.coat_speed_min * v0, scene.planner.coat_speed_max * v0
+    assert v.min() >= lo - 1e-9 and v.max() <= hi + 1e-9 and v.max() - v.min() > 0.002
+    assert held.spot_path_error().max() < 1e-9
+    planned = coverage_keys(held, coat_map=False)["spot_speed_mps"]
+    np.testing.assert_allclose(planned[:-1], v, atol=1e-9)  # reported as followed
+    np.testing.assert_allclose(coverage_keys(constant)["spot_speed_mps"], v0, atol=1e-12)
+
+
+def test_a_replanned_region_keeps_its_map() -> None:
+    """Two plans of one region (another flow, another prepare) share the refined surface;
+    another region gets its own."""
+    a = _scene((0.2, 0.1), SPRAYS["beta"], spacing_m=0.05)
+    b = a.replace(spray=dataclasses.replace(a.spray, flow_lpm=0.05))
+    c = _scene((0.25, 0.1), SPRAYS["beta"], spacing_m=0.05)
+    maps = [
+        refined_surface(build_path(s.path, SceneGeometry(s)).coverage, s.spray) for s in (a, b, c)
+    ]
+    assert maps[0] is maps[1] and maps[2] is not maps[0]
