@@ -8,10 +8,10 @@
     ff3d scenes
     ff3d check SCENE
     ff3d robot URDF_OR_NAME [--tip LINK] [--package NAME=FOLDER ...]
-    ff3d app [--scene SCENE] [--host 127.0.0.1] [--port 8080] [--state DIR] [--token T]
+    ff3d app [--scene SCENE] [--new] [--host 127.0.0.1] [--port 8080] [--state DIR] [--token T]
     ff3d api [--host 127.0.0.1] [--port 8000] [--state DIR] [--token T]
     ff3d serve [--host 127.0.0.1] [--api-port 8000] [--app-port 8080] [--scene SCENE]
-               [--state DIR] [--token T]
+               [--new] [--state DIR] [--token T]
     ff3d bench [--quick] [--json OUT.json]
     ff3d sweep SWEEP.yaml [--out DIR] [--address ADDR] [--local-pool] [--cores N]
 
@@ -266,10 +266,12 @@ def cmd_app(args: argparse.Namespace) -> int:
     from app.serve import run_app_server
 
     token = _token(args)
-    _check_scene_arg(args.scene)
+    if args.scene is not None:
+        _check_scene_arg(args.scene)
     return run_app_server(
-        scene=args.scene, host=args.host, port=args.port, token=token, state=args.state
-    )
+        scene=args.scene, host=args.host, port=args.port, token=token, state=args.state,
+        new=args.new,
+    )  # fmt: skip
 
 
 def cmd_api(args: argparse.Namespace) -> int:
@@ -284,7 +286,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from app.serve import run_serve
 
     token = _token(args)
-    _check_scene_arg(args.scene)
+    if args.scene is not None:
+        _check_scene_arg(args.scene)
     _ray_env(args)
     run_serve(
         host=args.host,
@@ -293,6 +296,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         scene=args.scene,
         token=token,
         state=args.state,
+        new=args.new,
     )
     return EXIT_OK
 
@@ -346,6 +350,29 @@ def _port(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {port}")
     return port
+
+
+def _default_session() -> Path:
+    """Where ``ff3d app`` saves its session without --state and --port."""
+    from app.state import default_state_dir
+
+    return default_state_dir() / f"app-{DEFAULT_APP_PORT}" / "session"
+
+
+def _new_option(p: argparse.ArgumentParser) -> None:
+    """``--scene`` and ``--new`` of the servers with the app."""
+    p.add_argument(
+        "--scene",
+        default=None,
+        help="a scene file, or the name of one in scenes/ (see `ff3d scenes`); default: the "
+        f"saved session, else {DEFAULT_SCENE}. The saved session opens, its scene and undo "
+        "steps, when it began with the same --scene (a different one starts a new session)",
+    )
+    p.add_argument(
+        "--new",
+        action="store_true",
+        help="start a new editing session (the saved one is kept in session.previous/)",
+    )
 
 
 def _server_options(p: argparse.ArgumentParser, keeps: str) -> None:
@@ -434,11 +461,18 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.set_defaults(func=cmd_robot)
 
-    p = sub.add_parser("app", help="the browser app (viser)")
-    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
+    p = sub.add_parser(
+        "app",
+        help="the browser app (viser)",
+        description="The browser app. Its editing session (the scene and its undo history) "
+        "is saved as it changes, atomically, in STATE/app-PORT/session/ (by default "
+        f"{_default_session()}) and opens again at "
+        "the next start (after a crash too); --new starts a new one.",
+    )
+    _new_option(p)
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
     p.add_argument("--port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
-    _server_options(p, "the editing session is saved in its app-PORT/ folder")
+    _server_options(p, "the editing session is saved in its app-PORT/session/ folder")
     p.set_defaults(func=cmd_app)
 
     p = sub.add_parser("api", help="the REST API")
@@ -452,8 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default=DEFAULT_HOST, help="default: %(default)s")
     p.add_argument("--api-port", type=_port, default=DEFAULT_API_PORT, help="default: %(default)s")
     p.add_argument("--app-port", type=_port, default=DEFAULT_APP_PORT, help="default: %(default)s")
-    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"{scene_help} (default: %(default)s)")
-    _server_options(p, "the app's session in app-PORT/, the API's jobs in api-PORT/")
+    _new_option(p)
+    _server_options(p, "the app's session in app-PORT/session/, the API's jobs in api-PORT/")
     _ray_option(p)
     p.set_defaults(func=cmd_serve)
 

@@ -29,6 +29,8 @@ from app.state import ServerFolder, lock_server_folder
 from app.viewer import AppHandle, start_app
 
 StatePath = str | os.PathLike[str] | None
+#: The editing session's folder in the app's folder of the state folder.
+SESSION_FOLDER = "session"
 
 
 def browsable_host(host: str) -> str:
@@ -80,8 +82,11 @@ def start_guarded_app(
     *,
     token: str | None = None,
     state: StatePath = None,
+    new: bool = False,
 ) -> GuardedApp:
-    """Start the app (non-blocking) the way ``ff3d app`` serves it.
+    """Start the app (non-blocking) the way ``ff3d app`` serves it: its editing session
+    saved in ``<state>/app-<port>/session`` and read back from there at the next start
+    (:func:`app.viewer.run.start_app`), unless ``new``.
 
     Raises:
         AuthError: a non-loopback ``host`` without a token.
@@ -93,10 +98,11 @@ def start_guarded_app(
     handle: AppHandle | None = None
     proxy: AuthProxy | None = None
     try:
+        session_dir = folder.path / SESSION_FOLDER
         if token is None:
-            handle = start_app(scene, host=host, port=port)
+            handle = start_app(scene, host=host, port=port, session_dir=session_dir, new=new)
         else:
-            handle = start_app(scene, host=DEFAULT_HOST, port=0)
+            handle = start_app(scene, DEFAULT_HOST, 0, session_dir=session_dir, new=new)
             proxy = AuthProxy(host, port, handle.server.get_port(), token).start()
     except BaseException:
         if handle is not None:
@@ -108,8 +114,8 @@ def start_guarded_app(
 
 def _announce(app: GuardedApp) -> None:
     print(
-        f"ff3d app: {app.url}  (scene {app.handle.session.scene.name!r}; state in "
-        f"{app.folder.path}; Ctrl-C stops)",
+        f"ff3d app: {app.url}  (scene {app.handle.session.scene.name!r}; session saved in "
+        f"{app.folder.path / SESSION_FOLDER}; Ctrl-C stops)",
         flush=True,
     )
 
@@ -121,9 +127,10 @@ def run_app_server(
     *,
     token: str | None = None,
     state: StatePath = None,
+    new: bool = False,
 ) -> int:
     """``ff3d app``: serve the app until SIGINT or SIGTERM; prints the URL to open."""
-    app = start_guarded_app(scene, host, port, token=token, state=state)
+    app = start_guarded_app(scene, host, port, token=token, state=state, new=new)
     try:
         _announce(app)
         with stopped_by_signals():
@@ -144,6 +151,7 @@ def run_serve(
     *,
     token: str | None = None,
     state: StatePath = None,
+    new: bool = False,
 ) -> None:
     """Serve the browser app on ``app_port`` and the API on ``api_port`` until SIGINT or
     SIGTERM; both bind to ``host`` (loopback by default; any other needs ``token``).
@@ -158,6 +166,7 @@ def run_serve(
         settings: the API's limits (default: from the environment, ``FF3D_API_*``).
         token: required by both (:mod:`app.auth`).
         state: the state folder (default :func:`app.state.default_state_dir`).
+        new: start the app with a new session (the saved one is set aside).
     """
     import uvicorn
 
@@ -165,7 +174,7 @@ def run_serve(
     api_folder = lock_server_folder(state, "api", api_port)
     try:
         api = create_api(settings, state_dir=api_folder.path, token=token)
-        app = start_guarded_app(scene, host, app_port, token=token, state=state)
+        app = start_guarded_app(scene, host, app_port, token=token, state=state, new=new)
     except BaseException:
         api_folder.release()
         raise

@@ -51,12 +51,14 @@ History = list[tuple[Scene, str]]
 @dataclass(frozen=True)
 class SavedSession:
     """A session as read back: the scene, the undo and redo steps (oldest first, each a
-    scene and the label of its edit) and the generation it had."""
+    scene and the label of its edit), the generation it had, and what it began with
+    (the ``--scene`` it was started with)."""
 
     scene: Scene
     undo: History
     redo: History
     generation: int
+    origin: str | None = None
 
 
 class HasHistory(Protocol):
@@ -73,8 +75,10 @@ def _sha(data: bytes) -> str:
 class SessionStore:
     """One session folder: :meth:`save` a history, :meth:`load` it back."""
 
-    def __init__(self, folder: str | Path):
+    def __init__(self, folder: str | Path, origin: str | None = None):
         self.folder = Path(folder)
+        #: what the session began with (the scene it was started with), saved with it
+        self.origin = origin
         self._known: dict[int, tuple[Scene, str]] = {}  # id(scene) -> (scene, its sha)
         self._saves = 0
 
@@ -118,6 +122,7 @@ class SessionStore:
         steps = lambda h: [[self._scene_sha(s), label] for s, label in h]  # noqa: E731
         index = {
             "format": FORMAT,
+            "origin": self.origin,
             "current": self._scene_sha(scene),
             "generation": generation,
             "undo": steps(undo),
@@ -165,7 +170,9 @@ class SessionStore:
             step = lambda sha: self._load_scene(sha, cache)  # noqa: E731
             undo = [(step(sha), str(label)) for sha, label in index["undo"]]
             redo = [(step(sha), str(label)) for sha, label in index["redo"]]
-            saved = SavedSession(step(index["current"]), undo, redo, int(index["generation"]))
+            saved = SavedSession(
+                step(index["current"]), undo, redo, int(index["generation"]), index.get("origin")
+            )
         except InputError as e:
             raise InputError(
                 f"the saved session cannot be read back: {e}", source=str(self.folder)
@@ -274,17 +281,30 @@ class SessionSaver:
         self._thread.join(timeout)
 
 
-def restore_session(store: SessionStore, new: bool) -> SavedSession | None:
-    """The saved session of ``store``, unless ``new`` (then the old one is set aside, as
-    it is when it cannot be read back: the reason is logged and printed)."""
+def restore_session(
+    store: SessionStore, new: bool, origin: str | None = None
+) -> SavedSession | None:
+    """The saved session of ``store``, if there is one, ``new`` is false, and it began
+    with ``origin`` (None: whatever it began with). Otherwise the old one is set aside
+    (``<folder>.previous``), and why is printed: ``--new``, another scene, or a session
+    that cannot be read back."""
     if not store.exists():
         return None
     if not new:
         try:
-            return store.load()
+            saved = store.load()
         except InputError as e:
             print(f"ff3d app: starting a new session: {e}", flush=True)
             log.warning("%s", e)
+        else:
+            if origin is None or saved.origin == origin:
+                store.origin = saved.origin
+                return saved
+            print(
+                f"ff3d app: the saved session began with {saved.origin}; starting a new one "
+                f"with {origin}",
+                flush=True,
+            )
     where = store.set_aside()
     if where is not None:
         print(f"ff3d app: the previous session is kept in {where}", flush=True)

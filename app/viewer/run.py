@@ -6,10 +6,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import viser
 
 from app.defaults import DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
+from app.session_store import SessionSaver, SessionStore, restore_session
 from app.viewer.app import ViewerApp
 from app.viewer.session import Session
 from app.viewer.warmup import Warmup
@@ -32,11 +34,12 @@ def resolve_scene(scene: str | Path | None) -> Scene:
 
 @dataclass
 class AppHandle:
-    """A running app: its viser server, its session, and how to stop it."""
+    """A running app: its viser server, its session (and what saves it), how to stop it."""
 
     server: viser.ViserServer
     session: Session
     app: ViewerApp
+    saver: SessionSaver | None = None
 
     @property
     def url(self) -> str:
@@ -44,7 +47,26 @@ class AppHandle:
 
     def stop(self) -> None:
         self.app.close()
+        if self.saver is not None:
+            self.saver.close()  # what the last edits left is saved
         self.server.stop()
+
+
+def _session_origin(scene: str | None) -> str | None:
+    """What a session began with, as saved: a scene file's absolute path or a name."""
+    if scene is None:
+        return None
+    p = Path(scene)
+    return str(p.resolve()) if p.is_file() else str(scene)
+
+
+def _restored(scene: str | None, session_dir: Path | None, new: bool) -> tuple[Scene, Any]:
+    """The scene to open and the saved session it comes from (None: a new session)."""
+    if session_dir is None:
+        return resolve_scene(scene), None
+    store = SessionStore(session_dir, origin=_session_origin(scene) or DEFAULT_SCENE)
+    saved = restore_session(store, new, _session_origin(scene))
+    return (saved.scene if saved is not None else resolve_scene(scene)), (store, saved)
 
 
 def start_app(
@@ -54,6 +76,8 @@ def start_app(
     *,
     verbose: bool = False,
     plan: bool = True,
+    session_dir: Path | None = None,
+    new: bool = False,
 ) -> AppHandle:
     """Serve the app (non-blocking) with ``scene`` (a name in ``scenes/`` or a file;
     default :data:`~app.defaults.DEFAULT_SCENE`) loaded; ``port=0`` picks a free port.
@@ -61,19 +85,38 @@ def start_app(
     The planner's kernels are made ready beside it from the start (compile-ahead,
     :mod:`app.viewer.warmup`); its first plan waits for them. ``plan=False`` leaves the
     planners stopped until ``handle.session.start()`` (a page then shows "Planning…").
+
+    With ``session_dir`` the editing session (scene and undo history) is saved there as
+    it changes (:mod:`app.session_store`) and read back at the next start: the session
+    saved there opens (its scene and undo steps) if it began with the same ``scene``
+    (any, for ``scene=None``), unless ``new``; otherwise it is set aside and ``scene``
+    opens.
     """
-    loaded = resolve_scene(scene)
+    loaded, restore = _restored(scene, session_dir, new)
     warmup = Warmup()
     warmup.start()  # before the server: compiling starts while viser starts up
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    saver = None
     try:
         session = Session(loaded, start=False, before_first_plan=warmup.wait)
+        if restore is not None:
+            store, saved = restore
+            if saved is not None:
+                session.restore_history(saved.undo, saved.redo)
+            saver = SessionSaver(session, store)
         app = ViewerApp(server, session, warmup, start=plan)
+        if session_dir is not None:
+            server.gui.add_markdown(
+                f"<sub>This session is saved as it changes in `{session_dir}`; "
+                "`ff3d app --new` starts a new one.</sub>"
+            )
     except BaseException:
+        if saver is not None:
+            saver.close()
         warmup.close()
         server.stop()
         raise
-    return AppHandle(server=server, session=session, app=app)
+    return AppHandle(server=server, session=session, app=app, saver=saver)
 
 
 def run_app(

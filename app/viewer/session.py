@@ -204,6 +204,12 @@ class Session:
         with self._cond:
             return self._edited_at.get(generation, 0.0)
 
+    def history(self) -> tuple[Scene, int, list[tuple[Scene, str]], list[tuple[Scene, str]]]:
+        """The scene, its generation and the undo and redo steps (oldest first, each a
+        scene and its edit's label), read together: what :mod:`app.session_store` saves."""
+        with self._cond:
+            return self._scene, self._generation, list(self._undo), list(self._redo)
+
     # -- listening ---------------------------------------------------------------------
     def subscribe(self, listener: Listener) -> None:
         """Call ``listener(result, what)`` for every published result."""
@@ -259,6 +265,14 @@ class Session:
             gen = self._commit(new, label)
         self._notify_scene(new, gen)
         return gen
+
+    def restore_history(self, undo: list[tuple[Scene, str]], redo: list[tuple[Scene, str]]) -> None:
+        """Put back the undo and redo steps of a saved session (:mod:`app.session_store`),
+        so that the first undo after a restart goes where it would have gone before."""
+        with self._cond:
+            self._undo = list(undo)[-MAX_UNDO:]
+            self._redo = list(redo)
+            self._coalesce = None
 
     def load(self, scene: Scene, label: str = "open scene") -> int:
         """Replace the whole scene (undoable)."""

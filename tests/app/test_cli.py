@@ -345,10 +345,13 @@ def _fake(monkeypatch: pytest.MonkeyPatch, module: str, attr: str) -> list[dict[
 def test_app_defaults(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     calls = _fake(monkeypatch, "app.serve", "run_app_server")
     assert main(["app"]) == 0
-    none = {"token": None, "state": None}
-    assert calls == [{"scene": "case1_ceiling", "host": "127.0.0.1", "port": 8080, **none}]
+    none = {"token": None, "state": None, "new": False}
+    assert calls == [{"scene": None, "host": "127.0.0.1", "port": 8080, **none}]  # saved or case 1
     assert main(["app", "--scene", str(CASE1), "--host", "0.0.0.0", "--port", "9001"]) == 0
     assert calls[1] == {"scene": str(CASE1), "host": "0.0.0.0", "port": 9001, **none}
+    assert main(["app", "--new", "--state", "/tmp/s"]) == 0
+    assert calls[2] == {"scene": None, "host": "127.0.0.1", "port": 8080, "token": None,
+                        "state": "/tmp/s", "new": True}  # fmt: skip
 
 
 def test_app_refuses_a_bad_scene_before_starting(
@@ -370,7 +373,14 @@ def test_api_serve_bench_arguments(monkeypatch: pytest.MonkeyPatch) -> None:
     assert api == [{"host": "127.0.0.1", "port": 8000, **none}]
     assert main(["serve"]) == 0
     assert serve == [
-        {"host": "127.0.0.1", "api_port": 8000, "app_port": 8080, "scene": "case1_ceiling", **none}
+        {
+            "host": "127.0.0.1",
+            "api_port": 8000,
+            "app_port": 8080,
+            "scene": None,
+            "new": False,
+            **none,
+        }
     ]
     assert (
         main(["serve", "--api-port", "7000", "--app-port", "7001", "--scene", "case1_ceiling"]) == 0

@@ -128,6 +128,11 @@ def test_restore_or_start_new(
     assert restore_session(SessionStore(folder), new=True) is None
     assert not folder.exists() and (tmp_path / "session.previous" / "index.json").is_file()
     assert "previous session is kept in" in capsys.readouterr().out
+    SessionStore(folder, origin="case1_ceiling").save(case1, 6, [], [])
+    saved = restore_session(SessionStore(folder), new=False, origin="case1_ceiling")
+    assert saved is not None and saved.origin == "case1_ceiling"
+    assert restore_session(SessionStore(folder), new=False, origin="case2_wall") is None
+    assert "began with case1_ceiling; starting a new one with case2_wall" in capsys.readouterr().out
     SessionStore(folder).save(case1, 5, [], [])
     (folder / "index.json").write_text("garbage")
     assert restore_session(SessionStore(folder), new=False) is None  # damaged: set aside, said
