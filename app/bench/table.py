@@ -87,7 +87,9 @@ def _app(app: dict[str, Any]) -> list[str]:
             f"{app['server_rss_mib_no_client']:.0f} MiB, {app['server_rss_mib_3_clients']:.0f} MiB"
             f" with {app['clients']} tabs"
         )
-    return lines
+    from app.bench.viewer import click_lines
+
+    return lines + click_lines(app)
 
 
 def _rest(r: dict[str, Any], rest: dict[str, Any]) -> list[str]:

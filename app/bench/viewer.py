@@ -6,6 +6,17 @@ its own (``python -m app.bench.viewer``) so that its memory is the app's alone.
   just before the message to the moment the re-planned trajectory's handles are updated
   (``ViewerApp.drawn_at``); and on to the exact verification's result. Also as a
   continuous drag at 20 Hz (newer edits supersede older ones).
+- **Click to waypoint re-planned**, server side: a click on the work surface (a ray from
+  the camera, delivered to the app's scene-click callbacks as viser delivers a
+  browser's, :func:`click`) adds a waypoint after the last one; timed from just before
+  the click to the re-planned trajectory drawn (its handles updated). Each click is then
+  undone (not timed), so every sample plans the same path plus one waypoint.
+- **Click to shown in the page**: the same in a real headless Chromium (software WebGL
+  through SwiftShader): a mouse click on the canvas where the work surface is, timed
+  until the page's panel shows the re-planned plan's step count (the DOM) and until the
+  canvas around the clicked pixel shows the new waypoint (clip screenshots, polled: their
+  own cost, about a tenth of a second each here, bounds the resolution); the server's
+  part of each is its click-to-drawn time, so the page's own time is the rest.
 - **Bytes per second per client** during playback and **server memory** with three
   clients: three tabs of a real headless Chromium (:mod:`app.bench.chromium`) on the
   app, the websocket frames each receives counted through Playwright, and the server
@@ -22,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import viser
 
 from app.bench.chromium import CHROMIUM, chromium
 from app.bench.driver import send_gizmo
@@ -116,6 +128,151 @@ def measure_continuous_drag(
     }
 
 
+def click(h: AppHandle, origin: Any, direction: Any, client: Any = None) -> None:
+    """A click in the 3D view along the ray ``origin + t * direction``, delivered to the
+    scene's click callbacks as viser delivers a browser's (here in this thread)."""
+    event = viser.SceneClickEvent(
+        client=client,
+        client_id=0,
+        ray_origin=tuple(float(x) for x in origin),  # type: ignore[arg-type]
+        ray_direction=tuple(float(x) for x in direction),  # type: ignore[arg-type]
+        screen_pos=(0.5, 0.5),
+        modifier=None,
+    )
+    for entry in list(h.server.scene._scene_pointer_cb):
+        if entry.event_type == "click":
+            entry.callback(event)
+
+
+def _click_targets(h: AppHandle) -> list[np.ndarray]:
+    """Points on the path's first segment, a third and two thirds along it: where the
+    clicks go (each adds a waypoint after the first, the path's shape unchanged)."""
+    scene = h.session.scene
+    assert scene.path is not None and len(scene.path.waypoints) >= 2
+    a, b = (np.array(w.point) for w in scene.path.waypoints[:2])
+    return [a + t * (b - a) for t in (1 / 3, 2 / 3)]
+
+
+def measure_click(h: AppHandle, n: int) -> dict[str, Any]:
+    """Median time from a click on the work surface to the re-planned trajectory with
+    the new waypoint drawn, over ``n`` clicks (each undone afterwards)."""
+    app = h.app
+    drawn: list[float] = []
+    for i in range(n):
+        app.actions.select_waypoint(0)  # the click adds a waypoint after the first
+        p = _click_targets(h)[i % 2]
+        origin = p - np.array([0.0, 0.0, 1.0])  # from below, up to the ceiling
+        g = h.session.generation
+        t0 = time.perf_counter()
+        click(h, origin, p - origin)
+        gen = h.session.generation
+        if gen == g:
+            raise RuntimeError(
+                f"the click at {p} added no waypoint: {app.messages.markdown.content}"
+            )
+        app.wait_drawn(gen)
+        drawn.append((app.drawn_at[gen] - t0) * 1e3)
+        h.session.undo()
+        app.wait_drawn()
+        h.session.wait(what="verify")
+    return {
+        "click_to_plan_ms": statistics.median(drawn),
+        "click_to_plan_ms_p90": _percentile(drawn, 90),
+        "click_samples": n,
+    }
+
+
+def _project(camera: Any, p: np.ndarray) -> tuple[float, float]:
+    """World point -> canvas pixel, from the camera the browser reported."""
+    from ff3d import transforms as tf
+
+    R = tf.matrix_from_quat(np.asarray(camera.wxyz))
+    pc = R.T @ (np.asarray(p, dtype=np.float64) - camera.position)
+    f = 0.5 * camera.image_height / np.tan(camera.fov / 2)
+    return camera.image_width / 2 + f * pc[0] / pc[2], camera.image_height / 2 + f * pc[1] / pc[2]
+
+
+def _clip(page: Any, x: float, y: float, r: int = 14) -> np.ndarray:
+    import io
+
+    from PIL import Image
+
+    png = page.screenshot(clip={"x": x - r, "y": y - r, "width": 2 * r, "height": 2 * r})
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def measure_click_page(h: AppHandle, n: int) -> dict[str, Any]:
+    """In headless Chromium: a mouse click on the canvas where the work surface is, timed
+    to the page's panel showing the re-planned plan and to the canvas showing the new
+    waypoint; and the server's click-to-drawn time of the same click."""
+    if not CHROMIUM.exists():
+        return {"click_page_error": "no /usr/bin/chromium (apt-get install -y chromium)"}
+    app = h.app
+    dom, canvas, server = [], [], []
+    with chromium() as ctx:
+        page = ctx.new_page()
+        page.goto(h.url)
+        page.get_by_text("Ready:").first.wait_for(timeout=180_000)
+        page.wait_for_timeout(8000)  # the scene fades in on a software renderer
+        cam = next(iter(h.server.get_clients().values())).camera
+        box = page.locator("canvas").first.bounding_box()
+        sx, sy = box["width"] / cam.image_width, box["height"] / cam.image_height
+        for i in range(n):
+            app.actions.select_waypoint(0)
+            p = _click_targets(h)[i % 2]
+            u, v = _project(cam, p)
+            x, y = box["x"] + u * sx, box["y"] + v * sy
+            before = _clip(page, x, y)
+            g = h.session.generation
+            t0 = time.perf_counter()
+            page.mouse.click(x, y)
+            while h.session.generation == g:
+                page.wait_for_timeout(5)
+                if time.perf_counter() - t0 > 30:
+                    raise RuntimeError(f"the click at {p} added no waypoint")
+            gen = h.session.generation
+            r = app.wait_drawn(gen)
+            assert r.traj is not None
+            page.get_by_text(f"{r.traj.n_steps} steps").first.wait_for(timeout=60_000)
+            dom.append((time.perf_counter() - t0) * 1e3)
+            while (np.abs(_clip(page, x, y) - before).sum(axis=2) > 60).sum() < 20:
+                if time.perf_counter() - t0 > 60:
+                    raise RuntimeError("the new waypoint did not show on the canvas")
+            canvas.append((time.perf_counter() - t0) * 1e3)
+            server.append((app.drawn_at[gen] - t0) * 1e3)
+            h.session.undo()
+            back = app.wait_drawn()
+            steps = back.traj.n_steps if back.traj is not None else 0
+            page.get_by_text(f"{steps} steps").first.wait_for(timeout=60_000)
+            h.session.wait(what="verify")
+    return {
+        "click_page_samples": n,
+        "click_page_server_ms": statistics.median(server),
+        "click_page_panel_ms": statistics.median(dom),
+        "click_page_canvas_ms": statistics.median(canvas),
+    }
+
+
+def click_lines(app: dict[str, Any]) -> list[str]:
+    """The bench table's lines for the click measurements (none if they were not run)."""
+    lines = []
+    if "click_to_plan_ms" in app:
+        lines.append(
+            f"  a click on the surface -> waypoint re-planned, drawn {app['click_to_plan_ms']:.0f} ms"
+            f" median (p90 {app['click_to_plan_ms_p90']:.0f}, {app['click_samples']} clicks)"
+        )
+    if "click_page_error" in app:
+        lines.append("  click in the page: " + app["click_page_error"])
+    elif "click_page_panel_ms" in app:
+        lines.append(
+            f"  in Chromium (software WebGL): click -> the panel shows the new plan "
+            f"{app['click_page_panel_ms']:.0f} ms, the canvas the new waypoint "
+            f"{app['click_page_canvas_ms']:.0f} ms (server part {app['click_page_server_ms']:.0f} ms; "
+            f"{app['click_page_samples']} clicks, medians)"
+        )
+    return lines
+
+
 def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[str, Any]:
     """Bytes per second each of ``n_clients`` Chromium tabs receives over the websocket
     while the plan plays, and the server's memory before and with them."""
@@ -181,15 +338,18 @@ def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[st
 
 
 def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
-    """The app's numbers for ``ff3d bench``: drag-to-plan latency on case 1 and, with
-    Chromium, bytes per second per client and server memory with three clients."""
+    """The app's numbers for ``ff3d bench``: drag-to-plan and click-to-plan latency on
+    case 1 and, with Chromium, a click's time to show in the page, bytes per second per
+    client and server memory with three clients."""
     h = start_app(CASES[0], port=0)
     try:
         h.app.wait_drawn()
         h.session.wait(what="verify")
         out = measure_drag(h, 6 if quick else 20)
         out.update(measure_continuous_drag(h, 3.0 if quick else 8.0))
+        out.update(measure_click(h, 6 if quick else 20))
         if browser:
+            out.update(measure_click_page(h, 3 if quick else 6))
             out.update(measure_clients(h, 4.0 if quick else 10.0))
         return out
     finally:
@@ -203,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     import json
 
     ap = argparse.ArgumentParser(
-        description="The app's speed: drag to plan, bytes per tab, memory."
+        description="The app's speed: drag and click to plan, in the page, bytes per tab, memory."
     )
     ap.add_argument("--quick", action="store_true", help="fewer samples, shorter playback")
     ap.add_argument("--no-browser", action="store_true", help="the drag latency only")

@@ -4,8 +4,8 @@ that drive it the way a browser does.
 Gizmo drags go through viser's own handler for the client's transform-controls messages
 (:func:`app.bench.driver.send_gizmo`), so the handle's pose is updated and the registered
 callbacks are dispatched exactly as for a browser. Clicks in the 3D view and uploads
-reach the app's callbacks as viser delivers a browser's (:func:`click`, :func:`upload`):
-they go through the app's wiring, messages and all.
+reach the app's callbacks as viser delivers a browser's (:func:`app.bench.viewer.click`,
+:func:`upload`): they go through the app's wiring, messages and all.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import pytest
 import viser
 
 from app.bench.driver import send_gizmo
+from app.bench.viewer import click  # noqa: F401  (the tests click through it)
 from app.viewer import AppHandle, start_app
 from ff3d.data import list_scenes
 
@@ -58,22 +59,6 @@ def drag(
     for phase in phases:
         send_gizmo(h.server, handle, phase, position=position, wxyz=wxyz)
     h.app.wait_gizmo_events()
-
-
-def click(h: AppHandle, origin: Any, direction: Any) -> None:
-    """A click in the 3D view along the ray ``origin + t * direction``, delivered to the
-    scene's click callbacks as viser does a browser's (here in this thread)."""
-    event = viser.SceneClickEvent(
-        client=None,  # type: ignore[arg-type]  # no browser: no toast
-        client_id=0,
-        ray_origin=tuple(float(x) for x in origin),  # type: ignore[arg-type]
-        ray_direction=tuple(float(x) for x in direction),  # type: ignore[arg-type]
-        screen_pos=(0.5, 0.5),
-        modifier=None,
-    )
-    for entry in list(h.server.scene._scene_pointer_cb):
-        if entry.event_type == "click":
-            entry.callback(event)
 
 
 def upload(handle: viser.GuiUploadButtonHandle, name: str, content: bytes) -> None:
