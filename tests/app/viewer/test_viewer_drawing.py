@@ -78,6 +78,8 @@ def test_drawn_fields_arrows_trail_and_plots_match_the_trajectory(app: AppHandle
         )
     if r.verify_state == "done":
         clear = np.asarray(traj.verification.clearance)
+        # the check's result reaches the charts through the session's listener thread
+        wait_until(lambda: len(c.clearance.data[1]) == traj.n_steps, what="the clearance chart")
         np.testing.assert_allclose(
             c.clearance.data[1], np.where(np.isfinite(clear), 1e3 * clear, np.nan)
         )
