@@ -81,7 +81,9 @@ class ServerFolder:
             pass
 
 
-def lock_server_folder(state: str | os.PathLike[str] | None, kind: ServerKind, port: int) -> ServerFolder:
+def lock_server_folder(
+    state: str | os.PathLike[str] | None, kind: ServerKind, port: int
+) -> ServerFolder:
     """The folder of a ``kind`` server on ``port`` in the state folder ``state`` (default
     :func:`default_state_dir`), created if need be and locked for this process.
 

@@ -213,7 +213,11 @@ class JobDB:
             drop, kept, size = [], 0, 0
             for job_id, finished_at, nbytes in rows:
                 kept, size = kept + 1, size + nbytes
-                if finished_at < now - ttl_s or kept > keep_jobs or (size > keep_bytes and kept > 1):
+                if (
+                    finished_at < now - ttl_s
+                    or kept > keep_jobs
+                    or (size > keep_bytes and kept > 1)
+                ):
                     drop.append((job_id,))
             c.executemany("DELETE FROM jobs WHERE id = ?", drop)
         if drop:

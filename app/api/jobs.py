@@ -353,7 +353,9 @@ class JobStore:
                 )
             job = BatchRun(self.pool, items, sink=self)
             self.db.insert_job(job.id, job.total, job.created_at, job.results)
-            job.results = [None if r is None else ItemResult(r.status_code, b"") for r in job.results]
+            job.results = [
+                None if r is None else ItemResult(r.status_code, b"") for r in job.results
+            ]
             self._active[job.id] = job
         return job.start()
 

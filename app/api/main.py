@@ -41,6 +41,7 @@ def cors_from_env() -> list[str]:
     """The origins of ``FF3D_API_CORS_ORIGINS`` (empty: CORS off, the default)."""
     return [o.strip() for o in os.environ.get(CORS_ENV, "").split(",") if o.strip()]
 
+
 log = logging.getLogger("ff3d.api")
 
 
@@ -109,7 +110,9 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     pool = PlanPool(settings.workers, settings.plan_limits(), settings.queue_per_worker)
     app.state.pool = pool
     app.state.batches = BatchGate(pool, settings.max_batches)
-    app.state.jobs = store = await asyncio.to_thread(_job_store, pool, settings, app.state.state_dir)
+    app.state.jobs = store = await asyncio.to_thread(
+        _job_store, pool, settings, app.state.state_dir
+    )
     await asyncio.to_thread(pool.start)
     log.info("ff3d API: %d planning workers ready", pool.workers)
     try:
