@@ -94,6 +94,12 @@ def plan_warnings(
     return out
 
 
+#: The exact check's body classes as the summary names them.
+CLASS_NAMES = {
+    "robot": "arm", "tool": "gun", "stream": "stream", "stream_surface": "stream at its surface"
+}  # fmt: skip
+
+
 def summary_markdown(result: PlanResult | None, planning: bool) -> str:
     """The plan in a few lines (markdown, the app's display units); ``planning``: a
     newer edit is being planned."""
@@ -113,12 +119,29 @@ def summary_markdown(result: PlanResult | None, planning: bool) -> str:
     ]
     if result.verify_state == "done" and s.get("min_clearance_m") is not None:
         lines.append(f"min clearance **{1e3 * s['min_clearance_m']:.1f} mm** (exact)")
+        by = s.get("min_clearance_by_class_m") or {}
+        parts = [f"{CLASS_NAMES.get(k, k)} {1e3 * v:.1f}" for k, v in by.items() if v is not None]
+        if parts:
+            lines.append("by body (mm): " + ", ".join(parts))
     elif result.verify_state == "pending":
         lines.append("min clearance: checking exactly…")
     elif result.verify_state == "failed":
         lines.append(f"min clearance: the exact check failed: {result.verify_message}")
     cx = ", ".join(f"{k} {v:.3f}" for k, v in s["min_cx"].items() if v is not None)
     lines.append(f"min Cx: {cx}")
+    lines.append(
+        f"oscillation ({traj.scene.planner.moment_mode} mode): stream angular acceleration "
+        f"RMS {s['stream_ang_acc_rms_rad_s2']:.3f}, max {s['stream_ang_acc_max_rad_s2']:.2f} "
+        f"rad/s², {s['stream_reversals']} reversals under a field, nozzle speed jitter "
+        f"{1e3 * s['nozzle_speed_jitter_mps']:.1f} mm/s"
+    )
+    if traj.scene.stream.variable:
+        lines.append(
+            f"stream length {1e3 * s['stream_length_min_m']:.0f} to "
+            f"{1e3 * s['stream_length_max_m']:.0f} mm"
+        )
+    if s.get("joint_limit_steps"):
+        lines.append(f"joint-limit field acted at {s['joint_limit_steps']} steps")
     return "  \n".join(lines)
 
 

@@ -12,6 +12,7 @@ import pytest
 from app.viewer import AppHandle
 from ff3d.scene import params
 from ff3d.scene.params import PARAMS, get_value
+from tests.app.conftest import wait_until
 
 
 def test_every_gui_row_of_the_table_is_an_input_in_its_display_unit(app: AppHandle) -> None:
@@ -109,3 +110,26 @@ def test_a_row_added_to_the_table_is_an_input_with_no_change_to_the_app(monkeypa
     g = h.session.generation
     margin.value = 30.0
     assert h.app.wait_drawn(g + 1).scene.stream.spot_margin_m == pytest.approx(0.03)
+
+
+def test_the_summary_shows_the_oscillation_measure_and_clearance_by_body(start) -> None:
+    """case2_corner in the paper's switching and then in the damped mode, chosen in the
+    Parameters tab: the status gives each plan's oscillation measure (as the plan's
+    summary computes it) and, once checked exactly, the clearance of each body class."""
+    h = start("case2_corner")
+    r = h.session.wait(what="verify")
+    text = h.app.controls.status.summary.content
+    s = r.traj.summary()
+    assert "oscillation (switch mode)" in text
+    assert f"RMS {s['stream_ang_acc_rms_rad_s2']:.3f}" in text
+    assert f"{s['stream_reversals']} reversals" in text
+    arm = s["min_clearance_by_class_m"]["robot"]
+    wait_until(lambda: f"arm {1e3 * arm:.1f}" in h.app.controls.status.summary.content)
+    g = h.session.generation
+    h.app.controls.parameters.input("planner.moment_mode").value = "damped"
+    r2 = h.app.wait_drawn(g + 1)
+    s2 = r2.traj.summary()
+    text = h.app.controls.status.summary.content
+    assert "oscillation (damped mode)" in text
+    assert f"RMS {s2['stream_ang_acc_rms_rad_s2']:.3f}" in text
+    assert s2["stream_ang_acc_rms_rad_s2"] < s["stream_ang_acc_rms_rad_s2"] / 5  # the corner
