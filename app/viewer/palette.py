@@ -91,6 +91,9 @@ JOINTS: tuple[RGB, ...] = (
     (140, 86, 75),
 )
 CLEARANCE: RGB = (44, 160, 44)
+#: The exact clearance per body class: arm, gun, stream, stream at its painted surface
+#: (the arm's is CLEARANCE; the others matplotlib's "tab10" purple, brown and grey).
+CLEARANCE_CLASSES: tuple[RGB, ...] = (CLEARANCE, (148, 103, 189), (140, 86, 75), (127, 127, 127))
 #: The playback time on the charts: near-black, which no series uses.
 CURSOR: RGB = (33, 37, 41)
 ERROR: RGB = (201, 42, 42)  # an error message in the panel

@@ -2,8 +2,9 @@
 
 Four charts: joint angles (deg), nozzle (end-effector) speed (mm/s), the force on each
 protected link as a fraction of its Kf (the force law's own scale, eq. 7: 1 at D_min, 0
-at D_max, so links with different Kf compare), and the exact clearance of robot and
-stream to the scene (mm, from the verification). Units are SI in the code; the charts
+at D_max, so links with different Kf compare), and the exact clearance of each body
+class to the scene (mm, from the verification: the arm, the gun, the stream against the
+other obstacles, the stream against the surface it paints beyond its spot margin). Units are SI in the code; the charts
 show the app's display units (deg, mm, mm/s), one per quantity, as the parameter inputs
 do.
 
@@ -122,15 +123,24 @@ def force_data(traj: Trajectory) -> ChartData:
     return ChartData(bucket(traj.time), tuple(f[:, i] for i in range(f.shape[1])))
 
 
+#: The exact check's body classes, in the order the clearance chart draws them, with
+#: the names the app gives them.
+CLEARANCE_CLASSES = (
+    ("robot", "arm"), ("tool", "gun"), ("stream", "stream"), ("stream_surface", "stream at surface")
+)  # fmt: skip
+
+
 def clearance_mm(traj: Trajectory) -> FloatArray | None:
-    """Clearance in mm per step (NaN where nothing was measured), or None before the
-    verification has run."""
-    c = getattr(traj.verification, "clearance", None)  # Verification.clearance, (T,) m
-    if c is None:
+    """The exact clearance in mm per step of each body class (``(4, T)``, in the order of
+    :data:`CLEARANCE_CLASSES`; NaN where nothing was measured, e.g. no gun), or None
+    before the verification has run."""
+    by = getattr(traj.verification, "clearance_by_class", None)
+    if by is None:
         return None
-    c = np.asarray(c, dtype=np.float64).reshape(-1)
-    if len(c) != traj.n_steps:
+    rows = [np.asarray(by[k], dtype=np.float64).reshape(-1) for k, _ in CLEARANCE_CLASSES]
+    if any(len(r) != traj.n_steps for r in rows):
         return None
+    c = np.stack(rows)
     return np.where(np.isfinite(c), c * 1e3, np.nan)
 
 
@@ -138,7 +148,7 @@ def clearance_data(traj: Trajectory) -> ChartData | None:
     c = clearance_mm(traj)
     if c is None:
         return None
-    return ChartData(bucket(traj.time), (bucket(c, how="min"),))
+    return ChartData(bucket(traj.time), tuple(bucket(row, how="min") for row in c))
 
 
 @dataclass(frozen=True)
@@ -268,8 +278,8 @@ SPECS = {
         "", "{:.2f}", fixed=(0.0, 1.0),
     ),
     "clearance": Spec(
-        "Exact clearance (mm)", "clearance (mm)", ("robot and stream",),
-        (hex_rgb(palette.CLEARANCE),), " mm", from_zero=True,
+        "Exact clearance (mm)", "clearance (mm)", tuple(n for _, n in CLEARANCE_CLASSES),
+        tuple(hex_rgb(c) for c in palette.CLEARANCE_CLASSES), " mm", from_zero=True,
     ),
 }  # fmt: skip
 
@@ -316,7 +326,7 @@ class Charts:
     @staticmethod
     def _clearance_at(traj: Trajectory, k: int) -> tuple[float, ...]:
         c = clearance_mm(traj)
-        return () if c is None else (float(c[k]),)
+        return () if c is None else tuple(float(v) for v in c[:, k])
 
     # -- data ---------------------------------------------------------------------------
     def set_plan(self, traj: Trajectory | None, *, now: bool = False) -> None:
@@ -395,8 +405,10 @@ class Charts:
             self.clearance.title = "Exact clearance (mm): checking…"
             return
         chart.set_data(c)
-        lo = np.nanmin(c.series[0]) if np.any(np.isfinite(c.series[0])) else math.nan
-        self.clearance.title = f"Exact clearance (mm): min {lo:.1f} mm"
+        lo = getattr(traj.verification, "min_clearance_m", None)
+        self.clearance.title = (
+            "Exact clearance (mm)" if lo is None else f"Exact clearance (mm): min {1e3 * lo:.1f} mm"
+        )
 
     # -- cursor -------------------------------------------------------------------------
     def set_cursor(self, t: float | None) -> None:

@@ -77,12 +77,17 @@ def test_drawn_fields_arrows_trail_and_plots_match_the_trajectory(app: AppHandle
             c.force.data[1 + f], np.linalg.norm(traj.force[:, f], axis=1) / fc.kf
         )
     if r.verify_state == "done":
-        clear = np.asarray(traj.verification.clearance)
         # the check's result reaches the charts through the session's listener thread
         wait_until(lambda: len(c.clearance.data[1]) == traj.n_steps, what="the clearance chart")
-        np.testing.assert_allclose(
-            c.clearance.data[1], np.where(np.isfinite(clear), 1e3 * clear, np.nan)
-        )
+        by = traj.verification.clearance_by_class  # one series per body class
+        for i, key in enumerate(("robot", "tool", "stream", "stream_surface")):
+            clear = np.asarray(by[key])
+            np.testing.assert_allclose(
+                c.clearance.data[1 + i], np.where(np.isfinite(clear), 1e3 * clear, np.nan)
+            )
+        assert np.isfinite(c.clearance.data[1]).all()  # the arm is measured at every step
+        lo = 1e3 * traj.verification.min_clearance_m
+        assert c.clearance.title == f"Exact clearance (mm): min {lo:.1f} mm"
     assert c.joints.axes[2]["splits"] == [pytest.approx(traj.time[k])]
     # the legends carry the values at the playback time, without hovering
     labels = [sr["label"] for sr in c.joints.series[1:]]
