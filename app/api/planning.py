@@ -241,7 +241,11 @@ def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
     except InputError as e:
         named = source if isinstance(scene_arg, str) else None
         raise (_robot_invalid(e, request) or _invalid(e, ov, named)) from None
-    return plan_json(traj, summary_only=bool(request.get("summary_only", False)))
+    return plan_json(
+        traj,
+        summary_only=bool(request.get("summary_only", False)),
+        coat_map=bool(request.get("coat_map", True)),
+    )
 
 
 def plan_item(request: Mapping[str, Any], limits: PlanLimits) -> ItemResult:

@@ -148,6 +148,12 @@ class PlanRequest(_Request):
         description="run the exact clearance check (collisions, min clearance); false "
         "leaves those summary keys null",
     )
+    coat_map: bool = Field(
+        True,
+        description="a coverage plan's coat block carries its thickness map (vertices, faces, "
+        "dry_um, in_region: about 1 MB for coverage_ceiling); false leaves the map out, "
+        "the coat's numbers stay",
+    )
 
     @field_validator("scene")
     @classmethod
@@ -177,6 +183,7 @@ class PlanRequest(_Request):
             "robot": None if self.robot is None else self.robot.as_section(),
             "summary_only": self.summary_only,
             "verify": self.verify,
+            "coat_map": self.coat_map,
         }
 
     @field_validator("waypoints")
@@ -238,6 +245,49 @@ class JointSpeedViolationOut(_Response):
     limit_rad_s: float
 
 
+class CoatStats(_Response):
+    """The dry film a coverage plan lays (docs/coverage.md gives every formula): statistics
+    over the region's vertices weighted by their area in the region."""
+
+    model: str
+    target_dry_um: float
+    tolerance: float = Field(description="a fraction of the target")
+    mean_um: float | None
+    std_um: float | None
+    cv: float | None = Field(description="null where no paint landed")
+    min_um: float | None
+    max_um: float | None
+    within_tolerance_frac: float | None
+    uncovered_m2: float = Field(description="region area below half the target")
+    region_area_m2: float
+    overspray_frac: float | None = Field(description="null where nothing was sprayed")
+    paint_l: float = Field(description="wet paint used, litres")
+    m2_per_h: float
+    cycle_time_s: float
+    spray_time_s: float
+    sprayed_m3: float = Field(description="dry volume that left the gun towards the surface")
+    deposited_m3: float
+    spacing_m: float | None
+    passes: int
+    map_edge_m: float
+    compute_time_s: float
+
+
+class CoatMap(_Response):
+    """The thickness map: the refined work surface."""
+
+    vertices: list[Vec3] = Field(description="(V, 3) m, world")
+    faces: list[tuple[int, int, int]] = Field(description="(F, 3) vertex indices")
+    dry_um: list[float | None] = Field(description="(V,) dry film per vertex")
+    in_region: list[bool] = Field(description="(V,) whether the vertex is in the region")
+
+
+class Coat(CoatStats):
+    """``coat``: the statistics and, unless ``coat_map`` was false, the map."""
+
+    map: CoatMap | None = None
+
+
 class PlanSummary(_Response):
     """The numbers a user checks first. Verification keys are null when it did not run."""
 
@@ -280,6 +330,7 @@ class PlanSummary(_Response):
     stream_length_min_m: float | None
     stream_length_max_m: float | None
     joint_limit_steps: int = Field(description="steps where the joint-limit field acted")
+    coat: CoatStats | None = Field(None, description="a coverage plan's coat (absent otherwise)")
 
 
 class PlanSummaryResponse(_Response):
@@ -321,6 +372,9 @@ class PlanResponse(_Response):
     branch: list[Branch]
     clearance_m: list[float | None] | None
     summary: PlanSummary
+    spray_on: list[bool] | None = Field(None, description="(T,) a coverage plan's spray (absent otherwise)")  # fmt: skip
+    spot_speed_mps: list[float] | None = Field(None, description="(T,) a coverage plan's planned spot speed")  # fmt: skip
+    coat: Coat | None = Field(None, description="a coverage plan's coat and its map")
 
 
 class BatchItem(BaseModel):
@@ -420,21 +474,23 @@ class SceneList(BaseModel):
 # trajectory -> JSON
 
 
-def plan_dict(traj: Any, *, summary_only: bool = False) -> dict[str, Any]:
+def plan_dict(traj: Any, *, summary_only: bool = False, coat_map: bool = True) -> dict[str, Any]:
     """The plan JSON of a :class:`~ff3d.trajectory.Trajectory` as a dict (the CLI's
-    writer)."""
+    writer; ``coat_map=False`` leaves a coverage plan's thickness map out)."""
     if summary_only:
         return {"format": PLAN_FORMAT, "scene": traj.scene.name, "summary": plan_summary(traj)}
-    return plan_to_dict(traj)
+    return plan_to_dict(traj, coat_map=coat_map)
 
 
-def plan_json(traj: Any, *, summary_only: bool = False) -> bytes:
+def plan_json(traj: Any, *, summary_only: bool = False, coat_map: bool = True) -> bytes:
     """:func:`plan_dict` validated against :class:`PlanResponse` (or
-    :class:`PlanSummaryResponse`), as compact JSON bytes (no NaN: non-finite is null)."""
+    :class:`PlanSummaryResponse`), as compact JSON bytes (no NaN: non-finite is null).
+    Keys a plan does not have (a waypoint plan's coverage keys) stay absent, as in the
+    CLI's file."""
     model = PlanSummaryResponse if summary_only else PlanResponse
     return (
-        model.model_validate(plan_dict(traj, summary_only=summary_only))
-        .model_dump_json(exclude_unset=False)
+        model.model_validate(plan_dict(traj, summary_only=summary_only, coat_map=coat_map))
+        .model_dump_json(exclude_unset=True)
         .encode()
     )
 

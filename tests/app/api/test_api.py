@@ -254,7 +254,8 @@ def test_openapi_examples_are_valid() -> None:
         "examples"
     ]["speed sweep"]["value"]["items"]:
         PlanRequest.model_validate(item)
-    assert PlanResponse.model_validate(EXAMPLE_PLAN).model_dump(mode="json") == EXAMPLE_PLAN
+    dumped = PlanResponse.model_validate(EXAMPLE_PLAN).model_dump(mode="json", exclude_unset=True)
+    assert dumped == EXAMPLE_PLAN
     PlanSummaryResponse.model_validate(EXAMPLE_SUMMARY_RESPONSE)
     BatchResponse.model_validate(EXAMPLE_BATCH_RESPONSE)
     for job in (EXAMPLE_JOB, EXAMPLE_JOB_CREATED, EXAMPLE_JOB_CANCELLED):

@@ -61,12 +61,12 @@ def test_models_have_the_documented_keys() -> None:
 def test_cli_plan_json_validates_and_round_trips(cli_plan: dict[str, Any]) -> None:
     model = PlanResponse.model_validate(cli_plan)
     assert model.model_extra == {} and model.summary.model_extra == {}
-    assert model.model_dump(mode="json") == cli_plan
-    assert json.loads(model.model_dump_json()) == cli_plan
+    assert model.model_dump(mode="json", exclude_unset=True) == cli_plan
+    assert json.loads(model.model_dump_json(exclude_unset=True)) == cli_plan
     short = PlanSummaryResponse.model_validate(
         {"format": cli_plan["format"], "scene": cli_plan["scene"], "summary": cli_plan["summary"]}
     )
-    assert short.model_dump(mode="json")["summary"] == cli_plan["summary"]
+    assert short.model_dump(mode="json", exclude_unset=True)["summary"] == cli_plan["summary"]
 
 
 def test_plan_json_is_the_cli_json() -> None:
