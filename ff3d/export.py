@@ -553,7 +553,6 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
     """The :func:`plan_figure_png` figure, on the Agg canvas (never pyplot)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
 
     plans = [(traj, "-", "")]
     if compare is not None:
@@ -572,8 +571,26 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
         top = subs[0]
         draw_coat_maps(subs[1], coated)
     axes = top.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
+    _draw_joints(axes[0], plans)
+    _draw_nozzle_speed(axes[1], plans)
+    _draw_spot_speed(axes[2], plans)
+    _draw_forces(axes[3], plans)
+    _draw_oscillation(axes[4], plans)
+    if variable:
+        _draw_stream_length(axes[5], plans)
+    if verified:
+        _draw_clearance(axes[-1], plans)
+    _mark_events(axes, traj, plans)
+    axes[-1].set_xlabel("time (s)")
+    title = "\n".join(textwrap.fill(line, 140) for line in _title(traj, compare).split("\n"))
+    fig.suptitle(title, fontsize="medium")
+    return fig
 
-    ax = axes[0]
+
+def _draw_joints(ax: Any, plans: list) -> None:
+    """Every plan's joint angles (deg), one colour per joint, the compared plan dashed."""
+    from matplotlib.lines import Line2D
+
     for p, ls, suffix in plans:
         deg = np.degrees(p.joints)
         for j in range(deg.shape[1]):
@@ -581,20 +598,23 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
                 p.time, deg[:, j], ls, color=f"C{j}", lw=1.2, label=None if suffix else f"J{j + 1}"
             )
     handles, labels = ax.get_legend_handles_labels()
-    if compare is not None:
+    if len(plans) > 1:
         handles.append(Line2D([], [], color="k", ls="--", lw=1.2))
         labels.append(plans[1][2].strip(" ()"))
     ax.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize="small")
     ax.set_ylabel("joint angle (deg)")
 
-    ax = axes[1]
+
+def _draw_nozzle_speed(ax: Any, plans: list) -> None:
     for p, ls, suffix in plans:
         ax.plot(p.time, p.nozzle_speed() * 1e3, ls, color="C0", lw=1.2, label="nozzle" + suffix)
     ax.set_ylabel("nozzle speed (mm/s)")
     ax.set_ylim(bottom=0.0)
 
-    ax = axes[2]
-    v_plan = traj.scene.planner.speed_mps * 1e3
+
+def _draw_spot_speed(ax: Any, plans: list) -> None:
+    """The spot's measured speed against the planned one (the first plan's)."""
+    v_plan = plans[0][0].scene.planner.speed_mps * 1e3
     top = 1.5 * v_plan
     for p, ls, suffix in plans:
         if p.n_steps > 1:
@@ -608,7 +628,10 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
     ax.ticklabel_format(axis="y", useOffset=False)
     ax.set_ylabel("spot speed (mm/s)")
 
-    ax = axes[3]
+
+def _draw_forces(ax: Any, plans: list) -> None:
+    """Each protected link's |F| (eq. 7; a fields-off plan's as it would act) and the
+    joint-limit field's torque."""
     for p, ls, suffix in plans:
         mag = field_force_magnitude(p)
         tag = suffix if p.scene.planner.fields else suffix[:-1] + ", would act)"
@@ -617,12 +640,10 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
     _draw_joint_limit_torque(ax, plans)
     ax.set_ylabel("force |F| (eq. 7)")
 
-    _draw_oscillation(axes[4], plans)
-    if variable:
-        _draw_stream_length(axes[5], plans)
-    if verified:
-        _draw_clearance(axes[-1], plans)
 
+def _mark_events(axes: Any, traj: Trajectory, plans: list) -> None:
+    """On every panel: the spray-off spans or the waypoints' times (numbered on the
+    first), the IK failures in red, a grid and the legend."""
     for ax in axes:
         if traj.path.coverage is not None:
             mark_spray_off(ax, traj)
@@ -644,10 +665,6 @@ def _draw_plan_figure(traj: Trajectory, compare: Trajectory | None) -> Figure:
         ax.grid(True, lw=0.3, alpha=0.6)
         if ax is not axes[0]:
             ax.legend(loc="upper right", fontsize="small", ncol=2)
-    axes[-1].set_xlabel("time (s)")
-    title = "\n".join(textwrap.fill(line, 140) for line in _title(traj, compare).split("\n"))
-    fig.suptitle(title, fontsize="medium")
-    return fig
 
 
 #: The clearance classes of :attr:`ff3d.trajectory.Verification.clearance_by_class`:
