@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import os
 import sys
 from collections.abc import Sequence
@@ -49,6 +50,15 @@ if TYPE_CHECKING:
 EXIT_OK = 0
 EXIT_IK_FAILURE = 1
 EXIT_BAD_INPUT = 2
+
+#: The commands that run once and end their process. There the garbage collector runs
+#: less often (the imports of numpy, numba, scipy and trimesh make hundreds of thousands
+#: of objects that live to the end, and Python's default walks them again and again) and
+#: does not walk them at exit: together 0.4 to 0.5 s of the 2.2 s of CPU of ``ff3d plan
+#: case1_ceiling``. The servers keep Python's defaults.
+ONE_SHOT_COMMANDS = frozenset({"plan", "check", "scenes", "export-scene", "robot"})
+#: The youngest generation's collection threshold for those (Python's default is 700).
+ONE_SHOT_GC_THRESHOLD = 10_000
 
 
 class CLIError(Exception):
@@ -518,12 +528,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``ff3d`` command; returns the exit code (see the module docstring)."""
+    """Run the ``ff3d`` command; returns the exit code (see the module docstring).
+
+    Without ``argv`` (the process's own command line: the ``ff3d`` script), a command of
+    :data:`ONE_SHOT_COMMANDS` collects garbage as that says; called with ``argv`` (a test,
+    a script) nothing of the process is changed."""
     parser = build_parser()
     try:
         args = parser.parse_args(list(argv) if argv is not None else None)
     except SystemExit as e:  # argparse: --help (0) or a usage error (2)
         return e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
+    whole_process = argv is None and args.command in ONE_SHOT_COMMANDS
+    if whole_process:
+        gc.set_threshold(ONE_SHOT_GC_THRESHOLD, *gc.get_threshold()[1:])
     try:
         return int(args.func(args))
     except (CLIError, InputError) as e:
@@ -532,6 +549,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        if whole_process:  # what is left lives to the exit: no collection walks it again
+            gc.freeze()
 
 
 if __name__ == "__main__":

@@ -19,16 +19,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ff3d import coverage as cov
 from ff3d import transforms as tf
-from ff3d.coat import auto_spacing
 from ff3d.errors import SceneError
 from ff3d.scene import WAYPOINT_SNAP_M, PathSpec, SceneGeometry
 from ff3d.transforms import FloatArray
+
+if TYPE_CHECKING:  # ff3d.coverage and ff3d.coat load with the first coverage path
+    from ff3d import coverage as cov
 
 
 def frame_from_direction(
@@ -256,6 +258,9 @@ def coverage_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
     stream into the surface, the tool x axis across the passes, the spray per vertex.
     ``spacing_m: auto`` is chosen from the scene's spray model
     (:func:`ff3d.coat.auto_spacing`); ``overspray_m: auto`` is half the spray width."""
+    from ff3d import coverage as cov
+    from ff3d.coat import auto_spacing
+
     c = spec.coverage
     assert c is not None
     spray = geometry.scene.spray

@@ -33,7 +33,6 @@ from ff3d._step import (
     run_steps_nb,
 )
 from ff3d.arm import home_joints, setup_robot
-from ff3d.coat import COAT_SPEED_ITERATIONS, coat_speed_schedule
 from ff3d.errors import IKError, PlanError, SceneError
 from ff3d.field import STREAM_LINK, force_magnitude, joint_limit_torque, kernel_fields
 from ff3d.geometry import triangles_min_focal_sum
@@ -135,6 +134,8 @@ def plan(scene: Scene, *, prepared: PreparedPlan | None = None, verify: bool = F
     s = prep.path.steps(cfg.speed_mps, cfg.dt_s)[0]
     traj, compile_s = _run(prep, s)
     if cfg.coat_speed and traj.coat is not None:  # with the coat in mind: re-plan
+        from ff3d.coat import COAT_SPEED_ITERATIONS, coat_speed_schedule
+
         for _ in range(COAT_SPEED_ITERATIONS):
             s = coat_speed_schedule(
                 traj.coat, traj.s, traj.spray_on, cfg.speed_mps, cfg.dt_s,

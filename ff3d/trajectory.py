@@ -11,19 +11,21 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ff3d import oscillation as osc
-from ff3d.coat import Coat, compute_coat
 from ff3d.ik import IKSolver
 from ff3d.path import PlannedPath
 from ff3d.robot import Robot
 from ff3d.scene import Scene, SceneGeometry
 from ff3d.stream import BRANCH_SPRING
 from ff3d.transforms import FloatArray
+
+if TYPE_CHECKING:  # the coat's module loads with the first coat (a coverage path)
+    from ff3d.coat import Coat
 
 
 @dataclass(frozen=True)
@@ -286,6 +288,8 @@ class Trajectory:
         stream's actual pose at every step; None for a waypoint path."""
         if self.path.coverage is None:
             return None
+        from ff3d.coat import compute_coat
+
         return compute_coat(
             self.path.coverage,
             self.scene.spray,
