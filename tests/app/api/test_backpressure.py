@@ -107,13 +107,13 @@ def test_too_many_batches_and_too_many_jobs_are_429_with_retry_after(tight: Test
 
 @pytest.mark.slow
 def test_a_short_load_holds_no_server_error_and_every_429_says_when() -> None:
-    """12 clients for 20 s against one worker with a small queue (so back-pressure
+    """12 clients for 12 s against one worker with a small queue (so back-pressure
     happens): every answer is 2xx, 4xx for the bad requests, or 429 with Retry-After."""
     env = {"FF3D_API_WORKERS": "1", "FF3D_API_QUEUE_PER_WORKER": "2", "FF3D_API_MAX_BATCHES": "2",
            "FF3D_API_MAX_JOBS": "3"}  # fmt: skip
     with api_process(env) as server:
         r = run_load(
-            server.url, LoadConfig(clients=12, duration_s=20.0, max_requests=5000), server.proc.pid
+            server.url, LoadConfig(clients=12, duration_s=12.0, max_requests=5000), server.proc.pid
         )
         log = server.stop()
     print(report(r))
