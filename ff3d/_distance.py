@@ -304,10 +304,11 @@ def _closest_on_simplex(W, n):  # pragma: no cover - compiled
     if n == 1:
         return 1, W[0, 0], W[0, 1], W[0, 2]
     if n == 2:
-        m3, a3, b3, x, y, z = _closest_on_segment(W, 0, 1)
+        # np.int64: numba compiles a callee once per literal argument, these once for all
+        m3, a3, b3, x, y, z = _closest_on_segment(W, np.int64(0), np.int64(1))
         c3 = b3
     elif n == 3:
-        m3, a3, b3, c3, x, y, z = _closest_on_triangle(W, 0, 1, 2)
+        m3, a3, b3, c3, x, y, z = _closest_on_triangle(W, np.int64(0), np.int64(1), np.int64(2))
     else:
         m3, a3, b3, c3, x, y, z = _closest_on_tetrahedron(W)
         if m3 == 4:
@@ -413,7 +414,7 @@ def body_triangle_dist(kind, h, R, t, tri, cutoff, W, d0):  # pragma: no cover -
             t[0] - ax, t[1] - ay, t[2] - az, t[0] + ax, t[1] + ay, t[2] + az, tri
         )
         return d - h[0], True
-    return gjk_dist(kind, h, R, t, tri, 0, 3, cutoff, W, d0)
+    return gjk_dist(kind, h, R, t, tri, np.int64(0), np.int64(3), cutoff, W, d0)  # not literals
 
 
 @nb.njit(cache=True)

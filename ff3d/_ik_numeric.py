@@ -288,15 +288,16 @@ def numeric_nearest_nb(
     info[0] = 0.0
     info[1] = -1.0
     info[2] = 0.0
+    limits = np.bool_(True)  # not the literal True: numba would compile lm_nb once per literal
     if has_prev:
-        ep, er = lm_nb(chain, T_target, q_prev, lower, upper, True, rho, q)
+        ep, er = lm_nb(chain, T_target, q_prev, lower, upper, limits, rho, q)
         if ep <= SUCCESS_TOL and er <= SUCCESS_TOL and _wrapped_near(q, lower, upper, q_prev, w):
             for j in range(6):
                 q_out[j] = w[j]
             return IK_OK
     best = math.inf
     for s in range(seed_qs.shape[0]):
-        ep, er = lm_nb(chain, T_target, seed_qs[s], lower, upper, True, rho, q)
+        ep, er = lm_nb(chain, T_target, seed_qs[s], lower, upper, limits, rho, q)
         if ep <= SUCCESS_TOL and er <= SUCCESS_TOL and _wrapped_near(q, lower, upper, q_prev, w):
             d = _distance(w, q_prev, weights)
             if d < best:
@@ -331,7 +332,7 @@ def _no_solution(
     n = seed_qs.shape[0] + (1 if has_prev else 0)
     for s in range(n):
         start = q_prev if (has_prev and s == n - 1) else seed_qs[min(s, seed_qs.shape[0] - 1)]
-        ep, er = lm_nb(chain, T_target, start, lower, upper, False, rho, q)
+        ep, er = lm_nb(chain, T_target, start, lower, upper, np.bool_(False), rho, q)
         if not (ep <= SUCCESS_TOL and er <= SUCCESS_TOL):
             residual = min(residual, ep + rho * er)
             continue

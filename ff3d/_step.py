@@ -165,7 +165,8 @@ def joint_limit_moment_nb(
         w[:] = 0.0
         w[a] = h
         _nozzle_and_flange(so3_exp_nb(w) @ R, spot, stream_len, T_nozzle_flange, T_nozzle, T_flange)
-        if ik_nearest_nb(ik_args, T_flange, q, True, q_turned, info) == IK_OK:
+        # np.bool_(True), not True: a literal argument makes numba compile the IK again
+        if ik_nearest_nb(ik_args, T_flange, q, np.bool_(True), q_turned, info) == IK_OK:
             for j in range(6):
                 M[a] += torque[j] * (q_turned[j] - q[j]) / h
 
@@ -220,11 +221,11 @@ def run_steps_nb(
                     length, rate, length_force, km, kd, dt, len_lo, len_hi, nominal, mode
                 )
         _nozzle_and_flange(R, spot, length, T_nozzle_flange, T_nozzle, T_flange)
-        status = ik_nearest_nb(ik_args, T_flange, q, True, q_new, info)
+        status = ik_nearest_nb(ik_args, T_flange, q, np.bool_(True), q_new, info)
         if status != IK_OK and variable and k > 0 and length != length_out[k - 1]:
             length, rate = length_out[k - 1], 0.0  # the length gives way to the reach
             _nozzle_and_flange(R, spot, length, T_nozzle_flange, T_nozzle, T_flange)
-            status = ik_nearest_nb(ik_args, T_flange, q, True, q_new, info)
+            status = ik_nearest_nb(ik_args, T_flange, q, np.bool_(True), q_new, info)
         if status != IK_OK:
             R_out[k] = R
             length_out[k] = length

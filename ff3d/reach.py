@@ -41,7 +41,8 @@ def reach_nb(ik_args, T_flanges, q_home, status, info):  # pragma: no cover - co
     detail = np.zeros(3)
     for i in range(T_flanges.shape[0]):
         detail[:] = 0.0
-        status[i] = ik_nearest_nb(ik_args, T_flanges[i], q_home, True, q, detail)
+        # np.bool_(True), not True: a literal argument makes numba compile the IK again
+        status[i] = ik_nearest_nb(ik_args, T_flanges[i], q_home, np.bool_(True), q, detail)
         info[i] = detail
 
 
