@@ -8,11 +8,20 @@ Each is a fresh process, timed from outside like a user's shell (hyperfine-style
 warm-up run, then repeats; the median and the fastest are kept, the fastest being the
 best estimate of the command's own time on a machine that others share). The CPU time
 of the child (user + system) is kept beside, as a figure that the load on the machine
-changes less.
+changes less, and so is a reference: a fresh interpreter importing only the third-party
+modules that ``ff3d plan`` needs today (numpy, numba with its target, scipy's BLAS,
+trimesh, yourdfpy, python-fcl, PyYAML), the part of its time that ff3d's own code does
+not decide.
+
+Warm caches are numba's (the warm-up run fills it) and Python's bytecode of ``ff3d`` and
+``app``, which an installed package has (pip compiles it at install) but a source
+checkout under ``PYTHONDONTWRITEBYTECODE`` never writes: :func:`bytecode` writes it
+first (``compileall``; about 0.1 s of each run otherwise).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import resource
 import statistics
@@ -20,10 +29,34 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 #: The command line, as its console script runs it.
 FF3D = [sys.executable, "-m", "app.cli"]
+#: The third-party imports of ``ff3d plan`` (the reference beside its time), with the
+#: garbage collector as the command sets it (app.cli.ONE_SHOT_COMMANDS).
+PLAN_IMPORTS = (
+    "import gc; gc.set_threshold(10_000, *gc.get_threshold()[1:]);"
+    " import numpy, numba, scipy.linalg, trimesh, yourdfpy, fcl, yaml;"
+    " from numba.core.registry import cpu_target;"  # numba's target, as the first
+    " cpu_target.target_context.refresh(); cpu_target.typing_context.refresh();"  # kernel
+    " gc.freeze()"
+)
+
+
+def bytecode() -> None:
+    """Python's bytecode of the ``ff3d`` and ``app`` packages, written where it is
+    missing or stale (as ``pip install`` leaves an installed package)."""
+    import app
+    import ff3d
+
+    folders = [str(Path(m.__file__).parent) for m in (ff3d, app) if m.__file__]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", *folders],
+        env=env, capture_output=True, timeout=300, check=True,
+    )  # fmt: skip
 
 
 def _timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
@@ -40,11 +73,11 @@ def _timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, fl
     return wall, cpu
 
 
-def wall_times(args: list[str], repeats: int) -> dict[str, float]:
-    """``ff3d ARGS`` timed ``repeats`` times after one warm-up: median and fastest wall
-    (s), median CPU (s)."""
-    _timed([*FF3D, *args])
-    runs = [_timed([*FF3D, *args]) for _ in range(repeats)]
+def wall_times(args: list[str], repeats: int, cmd: list[str] = FF3D) -> dict[str, float]:
+    """``ff3d ARGS`` (or ``CMD ARGS``) timed ``repeats`` times after one warm-up: median
+    and fastest wall (s), median CPU (s)."""
+    _timed([*cmd, *args])
+    runs = [_timed([*cmd, *args]) for _ in range(repeats)]
     walls = [w for w, _ in runs]
     return {
         "median_s": statistics.median(walls),
@@ -62,15 +95,107 @@ def first_plan(scene: str = "case1_ceiling") -> dict[str, float]:
     return {"wall_s": wall, "cpu_s": cpu}
 
 
+def kernel_compiles(scene: str = "case1_ceiling") -> dict[str, Any]:
+    """What compiling takes in the first plan after an install: ``ff3d plan SCENE`` in a
+    child with an empty numba cache, each compile timed through numba's
+    ``numba:compile`` event (CPU seconds of the child, a kernel's own: less the callees
+    compiled inside it). Returns ``{"kernels": [{name, specialisations, cpu_s,
+    cpu_incl_s}], "total_cpu_s", "numba_cpu_s"}``, the ff3d kernels by their own time;
+    ``numba_cpu_s`` is numba's own helpers (array constructors, sorting) compiled with
+    them, ``cpu_incl_s`` the most a kernel's compile took with its callees."""
+    with tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        p = subprocess.run(
+            [sys.executable, "-m", "app.bench.startup", "--kernels", scene],
+            capture_output=True, env=env, timeout=1800, cwd=tempfile.gettempdir(), text=True,
+        )  # fmt: skip
+    if p.returncode != 0:
+        tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"kernel compiles of {scene}: exit {p.returncode}: {tail}")
+    rows = json.loads(p.stdout.strip().splitlines()[-1])
+    kernels: dict[str, dict[str, Any]] = {}
+    numba_own = 0.0
+    for name, own, incl in rows:
+        if not name.startswith("ff3d."):
+            numba_own += own
+            continue
+        k = kernels.setdefault(
+            name, {"name": name, "specialisations": 0, "cpu_s": 0.0, "cpu_incl_s": 0.0}
+        )
+        k["specialisations"] += 1
+        k["cpu_s"] += own
+        k["cpu_incl_s"] = max(k["cpu_incl_s"], incl)
+    return {
+        "kernels": sorted(kernels.values(), key=lambda k: -k["cpu_s"]),
+        "total_cpu_s": sum(own for _, own, _ in rows),
+        "numba_cpu_s": numba_own,
+    }
+
+
+def _kernel_compiles_child(scene: str) -> None:
+    """:func:`kernel_compiles`' child: plan and check ``scene`` as ``ff3d plan`` does,
+    print ``[[kernel, own CPU s, with callees CPU s], ...]`` as the last line."""
+    import contextlib
+    import io
+
+    from numba.core import event
+
+    from app.cli import main
+
+    stack: list[tuple[float, list[float]]] = []
+    rows: list[tuple[str, float, float]] = []
+
+    class Timer(event.Listener):  # type: ignore[misc]
+        def on_start(self, ev: Any) -> None:
+            stack.append((time.process_time(), [0.0]))
+
+        def on_end(self, ev: Any) -> None:
+            t0, inner = stack.pop()
+            incl = time.process_time() - t0
+            if stack:
+                stack[-1][1][0] += incl
+            f = ev.data["dispatcher"].py_func
+            rows.append((f"{f.__module__}.{f.__qualname__}", incl - inner[0], incl))
+
+    event.register("numba:compile", Timer())
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = main(["plan", scene])
+    if rc not in (0, 1):
+        raise SystemExit(f"ff3d plan {scene}: exit {rc}")
+    print(json.dumps(rows))
+
+
+def kernel_lines(r: dict[str, Any], top: int = 12) -> list[str]:
+    """The table's rows for :func:`kernel_compiles`."""
+    out = [
+        f"compiling, first plan after an install: {r['total_cpu_s']:.1f} s of CPU"
+        f" ({r['numba_cpu_s']:.1f} s of it numba's own helpers); by kernel (own time,"
+        " less its callees; with them in brackets):"
+    ]
+    for k in r["kernels"][:top]:
+        n = k["specialisations"]
+        out.append(
+            f"  {k['name']:42s} {k['cpu_s']:6.2f} s  ({k['cpu_incl_s']:6.2f} s)"
+            + (f"  {n} specialisations" if n > 1 else "")
+        )
+    rest = r["kernels"][top:]
+    if rest:
+        out.append(f"  {len(rest)} more kernels {sum(k['cpu_s'] for k in rest):6.2f} s")
+    return out
+
+
 def bench_startup(quick: bool) -> dict[str, Any]:
     """The command line's numbers (see the module docstring)."""
     repeats = 3 if quick else 7
+    bytecode()
     plan = wall_times(["plan", "case1_ceiling"], repeats)
+    imports = wall_times(["-c", PLAN_IMPORTS], repeats, cmd=[sys.executable])
     help_ = wall_times(["--help"], repeats)
     scenes = wall_times(["scenes"], repeats)
     first = first_plan()
     return {
         "cli_plan": plan,
+        "plan_imports": imports,
         "cli_help": help_,
         "cli_scenes": scenes,
         "first_plan": first,
@@ -93,6 +218,11 @@ def lines(r: dict[str, Any]) -> list[str]:
     return [
         f"command line (wall-clock of a fresh process; load average {r['load_average']:.1f}):",
         row("ff3d plan case1_ceiling", r["cli_plan"], "<= 1.5 s"),
+        *(
+            [row("  reference: its imports alone", r["plan_imports"], "-")]
+            if "plan_imports" in r
+            else []
+        ),
         row("ff3d --help", r["cli_help"], "<= 0.5 s"),
         row("ff3d scenes", r["cli_scenes"], "<= 0.5 s"),
         f"  {'first plan, empty numba cache':30s} {f['wall_s']:6.2f} s wall, CPU {f['cpu_s']:.2f} s"
@@ -100,4 +230,19 @@ def lines(r: dict[str, Any]) -> list[str]:
     ]
 
 
-__all__ = ["bench_startup", "first_plan", "lines", "wall_times"]
+__all__ = [
+    "bench_startup",
+    "bytecode",
+    "first_plan",
+    "kernel_compiles",
+    "kernel_lines",
+    "lines",
+    "wall_times",
+]
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--kernels":
+        _kernel_compiles_child(sys.argv[2])
+    else:
+        raise SystemExit("usage: python -m app.bench.startup --kernels SCENE")
