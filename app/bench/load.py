@@ -5,9 +5,9 @@ requests, for a bounded time and a bounded number of requests; it stops by itsel
 The server is a real ``ff3d api`` process (:func:`api_process`: its own state folder,
 its own worker pool), so that its memory is its own: the resident memory of the server
 and of its workers is read from ``/proc`` at the start and at the end. Each client is an
-asyncio task with its own ``httpx.AsyncClient``; a back-pressure answer (429) is obeyed
-(the client waits its ``Retry-After`` seconds) and counted, and one without
-``Retry-After`` is counted as a fault. Reported: requests and plans per second, p50/p99
+asyncio task with its own ``httpx.AsyncClient``; a back-pressure answer (429, or 503)
+is obeyed (the client waits its ``Retry-After`` seconds) and counted, and one without
+``Retry-After`` is counted as a fault (a 503 without it is a server error too). Reported: requests and plans per second, p50/p99
 latency per kind of request, every status code seen, server errors (5xx), transport
 errors and timeouts, memory at start and end. Nothing here asserts a time: the test
 suite runs a short version and checks the behaviour (no 5xx, Retry-After on every 429).
@@ -44,6 +44,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 #: The kinds of request and how often each client picks them.
 MIX = {"plan": 0.40, "plans": 0.15, "jobs": 0.15, "bad": 0.30}
+
+#: Back-pressure answers: obeyed (the client waits ``Retry-After``), counted, and a
+#: fault without ``Retry-After``; a 503 with it is not a server error.
+BACK_PRESSURE = (429, 503)
 
 #: Requests the server must refuse as the user's mistakes (4xx), never with a 5xx.
 BAD_REQUESTS: list[tuple[str, str, Any]] = [
@@ -89,6 +93,9 @@ class Tally:
     status: Counter[str] = field(default_factory=Counter)
     plans_ok: int = 0
     backpressure: int = 0
+    unavailable: int = 0
+    #: 5xx answers but a 503 with ``Retry-After`` (back-pressure)
+    server_errors: int = 0
     missing_retry_after: int = 0
     transport_errors: Counter[str] = field(default_factory=Counter)
     unexpected: list[str] = field(default_factory=list)
@@ -98,12 +105,20 @@ class Tally:
         self.requests += 1
         self.latency_s[kind].append(seconds)
         self.status[f"{kind} {r.status_code}"] += 1
-        if r.status_code == 429:
-            self.backpressure += 1
+        if r.status_code in BACK_PRESSURE:
+            self.backpressure += r.status_code == 429
+            self.unavailable += r.status_code == 503
             if not r.headers.get("retry-after", "").isdigit():
                 self.missing_retry_after += 1
-        if r.status_code >= 500 and len(self.unexpected) < 20:
+        bug = r.status_code >= 500 and not _says_when(r)
+        self.server_errors += bug
+        if bug and len(self.unexpected) < 20:
             self.unexpected.append(f"{kind} {r.status_code}: {r.text[:300]}")
+
+
+def _says_when(r: httpx.Response) -> bool:
+    """A back-pressure answer (429, 503) with its ``Retry-After`` seconds."""
+    return r.status_code in BACK_PRESSURE and r.headers.get("retry-after", "").isdigit()
 
 
 def rss_kib(pid: int) -> int:
@@ -229,8 +244,8 @@ async def _send(
 
 
 async def _obey(r: httpx.Response | None, deadline: float) -> None:
-    """Wait a 429's ``Retry-After`` (never past the end of the run)."""
-    if r is not None and r.status_code == 429:
+    """Wait a 429's or 503's ``Retry-After`` (never past the end of the run)."""
+    if r is not None and r.status_code in BACK_PRESSURE:
         wait = float(r.headers.get("retry-after", "1") or 1)
         await asyncio.sleep(max(0.0, min(wait, deadline - time.monotonic())))
 
@@ -296,7 +311,7 @@ def run_load(base: str, cfg: LoadConfig, server_pid: int | None = None) -> dict[
     tally, wall = asyncio.run(_run(base, cfg))
     mem1 = memory_mib(server_pid) if server_pid else None
     every = [x for xs in tally.latency_s.values() for x in xs]
-    server_errors = sum(n for k, n in tally.status.items() if int(k.rsplit(" ", 1)[1]) >= 500)
+    server_errors = tally.server_errors
     return {
         "clients": cfg.clients,
         "duration_s": wall,
@@ -309,6 +324,7 @@ def run_load(base: str, cfg: LoadConfig, server_pid: int | None = None) -> dict[
         "status": dict(sorted(tally.status.items())),
         "server_errors": server_errors,
         "backpressure": tally.backpressure,
+        "unavailable_503": tally.unavailable,
         "missing_retry_after": tally.missing_retry_after,
         "transport_errors": dict(tally.transport_errors),
         "unexpected": tally.unexpected,
@@ -332,8 +348,9 @@ def report(r: dict[str, Any]) -> str:
                 f"    {k:<18} n={v['n']:<6} p50 {v['p50']:8.0f} ms  p99 {v['p99']:8.0f} ms"
             )
     lines.append(
-        f"  server errors (5xx): {r['server_errors']}; back-pressure 429s: {r['backpressure']} "
-        f"(without Retry-After: {r['missing_retry_after']}); transport errors: "
+        f"  server errors (5xx but a 503 with Retry-After): {r['server_errors']}; back-pressure: "
+        f"429 x {r['backpressure']}, 503 x {r['unavailable_503']} (without Retry-After: "
+        f"{r['missing_retry_after']}); transport errors: "
         f"{r['transport_errors'] or 0}"
     )
     m = r["memory_mib"]
@@ -363,8 +380,10 @@ def main(argv: list[str] | None = None) -> int:
     r["server_log_errors"] = [
         ln for ln in log_text.splitlines() if "Traceback" in ln or "ERROR" in ln
     ][:20]
+    r["cpu_count"], r["load_average"] = os.cpu_count(), os.getloadavg()
     print(report(r))
     print(f"  server log: {len(r['server_log_errors'])} error lines")
+    print(f"  machine: {r['cpu_count']} CPUs, load average at the end {r['load_average'][0]:.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps(r, indent=2) + "\n")
     return 1 if r["server_errors"] or r["missing_retry_after"] else 0
