@@ -14,6 +14,7 @@ WebGL) at 1600 x 900 and saves:
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -31,6 +32,8 @@ PAPER_CASES = ("case1_ceiling", "case2_wall", "case3_ventilator")
 VIEWPORT = {"width": 1600, "height": 900}
 #: How long the canvas may take to fade in and settle on a software renderer (s).
 SETTLE_S = 90.0
+#: How many pixels may differ between two shots of a canvas at rest.
+STILL_PX = 20
 
 
 def canvas(page: Any) -> np.ndarray:
@@ -38,20 +41,28 @@ def canvas(page: Any) -> np.ndarray:
 
     from PIL import Image
 
-    png = page.locator("canvas").first.screenshot()
+    png = page.screenshot(clip=page.locator("canvas").first.bounding_box())
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
 
 
 def settle(page: Any, timeout: float = SETTLE_S) -> None:
-    """Wait until the canvas is drawn and still (two shots a moment apart agree)."""
+    """Wait until the canvas is drawn and at rest: three shots a moment apart the same to
+    a few pixels (a camera still gliding to the view the server sent changes a few
+    hundred pixels a frame)."""
     deadline = time.monotonic() + timeout
-    last = canvas(page)
+    shots = [canvas(page)]
     while time.monotonic() < deadline:
-        page.wait_for_timeout(500)
-        now = canvas(page)
-        if now.std() > 10 and (np.abs(now - last).sum(axis=2) > 30).mean() < 0.002:
+        page.wait_for_timeout(300)
+        shots = [*shots[-2:], canvas(page)]
+        if (
+            len(shots) == 3
+            and shots[-1].std() > 10
+            and all(
+                int((np.abs(a - b).sum(axis=2) > 30).sum()) <= STILL_PX
+                for a, b in itertools.pairwise(shots)
+            )
+        ):
             return
-        last = now
     raise TimeoutError(f"the canvas did not settle within {timeout} s")
 
 
@@ -69,10 +80,12 @@ def _ready(h: AppHandle, page: Any) -> None:
 
 
 def _legend_shot(page: Any, path: Path) -> None:
-    """The View folder alone: from its title to the shells' opacity slider."""
-    page.get_by_text("Shell opacity").first.scroll_into_view_if_needed()
+    """The View folder alone: from its title to the shells' opacity slider (the panel
+    scrolled so that its title is at the top)."""
+    title = page.get_by_text("View", exact=True).first
+    title.evaluate("e => e.scrollIntoView({block: 'start'})")
     page.wait_for_timeout(500)
-    top = page.get_by_text("View", exact=True).first.bounding_box()
+    top = title.bounding_box()
     bottom = page.get_by_text("Shell opacity").first.bounding_box()
     panel = page.get_by_text("Legend (click to show or hide)").first.bounding_box()
     x = panel["x"] - 24
@@ -92,7 +105,7 @@ def make_figures(out: Path) -> list[Path]:
             page = ctx.new_page()
             page.set_default_timeout(300_000)  # a software renderer on a busy machine
             page.set_viewport_size(VIEWPORT)
-            page.goto(h.url)
+            page.goto(f"{h.url}/?fixedDpr=1")  # full resolution, however slow the frames
             cases = PAPER_CASES
             for i, case in enumerate(cases):
                 if i:
