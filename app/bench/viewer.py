@@ -211,7 +211,9 @@ def measure_click_page(h: AppHandle, n: int) -> dict[str, Any]:
     dom, canvas, server = [], [], []
     with chromium() as ctx:
         page = ctx.new_page()
-        page.goto(h.url)
+        # the render resolution held: viser lowers it while software frames are slow and
+        # raises it again, which changes the pixels around the click by itself
+        page.goto(f"{h.url}/?fixedDpr=1")
         page.get_by_text("Ready:").first.wait_for(timeout=180_000)
         page.wait_for_timeout(8000)  # the scene fades in on a software renderer
         cam = next(iter(h.server.get_clients().values())).camera
