@@ -171,7 +171,9 @@ def test_sigkill_mid_drag_then_the_page_shows_the_drag_and_undoes_it(tmp_path: P
                 except Exception:
                     assert time.monotonic() < deadline
                     time.sleep(0.3)
-            page.get_by_text("Connected").first.wait_for(timeout=120_000)
+            # connected: the panel's title comes over the websocket (viser shows
+            # "Connected" only in a panel without a title, and only for a moment)
+            page.get_by_text("ff3d · 3D-F² spray planner").first.wait_for(timeout=120_000)
             undo = page.get_by_role("button", name="Undo")
             undo.first.wait_for(timeout=120_000)
             wait_until(
