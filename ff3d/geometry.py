@@ -223,6 +223,8 @@ def _in_triangle(px, py, pz, v0, e1x, e1y, e1z, e2x, e2y, e2z):  # pragma: no co
     d20 = wx * e1x + wy * e1y + wz * e1z
     d21 = wx * e2x + wy * e2y + wz * e2z
     den = d00 * d11 - d01 * d01
+    if not den > 0.0:  # a sliver (zero area to double precision) has no inside; its
+        return False  # edges, measured apart, give its minimum
     bv = (d11 * d20 - d01 * d21) / den
     bw = (d00 * d21 - d01 * d20) / den
     return bv >= 0.0 and bw >= 0.0 and bv + bw <= 1.0

@@ -14,7 +14,6 @@ import copy
 import math
 from typing import Any
 
-import pytest
 import yaml
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
@@ -103,19 +102,14 @@ def test_a_scene_with_extreme_numbers_loads_or_names_the_field(
     loads_or_refuses(doc)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ZeroDivisionError,
-    reason="engine bug, reported: ff3d/geometry.py _in_triangle divides by a zero "
-    "determinant for sliver triangles (a 1 nm thick box) instead of skipping them",
-)
 def test_a_sliver_box_loads_or_is_refused() -> None:
-    """Found by the extreme-numbers property (another seed): a box 1 nm thick."""
+    """Found by the extreme-numbers property (another seed): a box 1 nm thick, whose
+    side triangles have a zero determinant (the field's triangle test divided by it)."""
     doc = copy.deepcopy(SMALL)
     doc["obstacles"][0]["box"]["size"][0] = 1e-9
     doc["path"]["waypoints"][0][0] = 1e-9
     doc["robot"]["base"]["xyz"][0] = 0
-    loads_or_refuses(doc)
+    assert _outcome(doc) in ("ok", "SceneError")  # not a ZeroDivisionError any more
 
 
 @settings(SETTINGS, max_examples=200)
