@@ -462,10 +462,14 @@ class Actions:
         of the package folder, or the ``.urdf`` and its mesh files. None while meshes it
         names are missing (the message says which); else the edit's generation. A bad
         upload is refused with its reason and the scene stays as it was."""
+        from app.uploads import read_zip
         from ff3d.arm import scene_with_robot
         from ff3d.robot import robot_from_upload, stage_inline_robot
         from ff3d.scene.model import InlineRobot
 
+        for name, data in files.items():  # every archive checked whole first: names
+            if name.lower().endswith(".zip"):  # inside it, links, encryption, bombs
+                read_zip(data, name)
         up = robot_from_upload(files)
         if up.missing:
             names = ", ".join(sorted({u.rsplit("/", 1)[-1] for u in up.missing}))

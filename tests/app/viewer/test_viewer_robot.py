@@ -6,6 +6,7 @@ robots/; move the base with the gizmo or by typing and the path re-plans."""
 from __future__ import annotations
 
 import io
+import stat
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -82,7 +83,22 @@ def test_a_bad_upload_says_why_and_the_scene_stays(start: Callable[..., AppHandl
     upload(c.upload, "evil.urdf", xxe)
     assert "DTD or entities" in _message(h) and "root:" not in _message(h)
     upload(c.upload, "broken.zip", b"PK not really")
-    assert "not a zip file" in _message(h)
+    assert "not a zip archive" in _message(h)
+    # an archive is checked whole before it is read (app.uploads.read_zip): a name
+    # outside its folder, a symbolic link, a decompression bomb
+    for member, data, says in (
+        ("../../evil.urdf", b"<robot/>", "a name outside the upload's folder is refused"),
+        ("pkg/urdf/link.urdf", b"/etc/passwd", "a symbolic link is refused"),
+        ("pkg/meshes/bomb.stl", bytes(20 * 2**20), "a decompression bomb"),
+    ):
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            info = zipfile.ZipInfo(member)
+            if "link" in member:
+                info.external_attr = (stat.S_IFLNK | 0o777) << 16
+            z.writestr(info, data, zipfile.ZIP_DEFLATED)
+        upload(c.upload, "bad.zip", buf.getvalue())
+        assert says in _message(h), (member, _message(h))
     five = (
         (PKG / "urdf" / "kr6r700sixx.urdf")
         .read_text()
