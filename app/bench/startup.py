@@ -137,10 +137,9 @@ def _kernel_compiles_child(scene: str) -> None:
     print ``[[kernel, own CPU s, with callees CPU s], ...]`` as the last line."""
     import contextlib
     import io
+    import runpy
 
     from numba.core import event
-
-    from app.cli import main
 
     stack: list[tuple[float, list[float]]] = []
     rows: list[tuple[str, float, float]] = []
@@ -158,8 +157,15 @@ def _kernel_compiles_child(scene: str) -> None:
             rows.append((f"{f.__module__}.{f.__qualname__}", incl - inner[0], incl))
 
     event.register("numba:compile", Timer())
+    # the command line run as its console script runs it (a program in this child, not
+    # an import: app.cli imports app.bench for `ff3d bench`)
+    sys.argv = ["ff3d", "plan", scene]
     with contextlib.redirect_stdout(io.StringIO()):
-        rc = main(["plan", scene])
+        try:
+            runpy.run_module("app.cli", run_name="__main__", alter_sys=True)
+            rc = 0
+        except SystemExit as e:
+            rc = e.code if isinstance(e.code, int) else 1
     if rc not in (0, 1):
         raise SystemExit(f"ff3d plan {scene}: exit {rc}")
     print(json.dumps(rows))

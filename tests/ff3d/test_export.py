@@ -155,12 +155,13 @@ def _dump(d: dict[str, Any]) -> dict[str, Any]:
 def test_plan_keys_follow_the_documented_contract() -> None:
     text = PLAN_FORMAT_DOC.read_text()
     table = re.findall(r"^\| `([a-z_]+)` \|", text, flags=re.M)
-    assert tuple(table) == PLAN_KEYS
+    coverage = ("spray_on", "spot_speed_mps", "coat")  # a coverage plan's, after summary
+    assert tuple(table) == PLAN_KEYS + coverage
     m = re.search(r"`summary` keys \(.*?\):\s*`([^`]+)`", text, flags=re.S)
     assert m is not None
     flat = re.sub(r"\{[^}]*\}|\[[^\]]*\]", "", m.group(1))  # drop the nested keys
     documented = [k.strip() for k in flat.split(",")]
-    assert tuple(documented) == SUMMARY_KEYS
+    assert tuple(documented) == (*SUMMARY_KEYS, "coat")  # coat: a coverage plan's only
 
 
 def test_plan_dict_has_every_key_with_its_shape(traj: Trajectory, case1: Scene) -> None:
