@@ -67,10 +67,9 @@ def test_the_coat_is_drawn_with_its_numbers_and_the_fields_off_coat_beside(
     c.show_off.value = False
     assert not c.view.off_map.visible and not c.view.off_hits.visible
     # the passes: a fixed spacing re-plans with it
-    g = h.session.generation
-    c.auto_spacing.value = False
+    c.auto_spacing.value = False  # an edit of its own (the spacing the auto one had)
     c.spacing.value = 45.0
-    r = _drawn(h, g + 1)
+    r = _drawn(h, h.session.generation)  # the plan of the last of the two edits
     assert h.session.scene.path.coverage.spacing_m == pytest.approx(0.045)
     assert r.traj.coat.statistics["spacing_m"] == pytest.approx(0.045)
     assert "45.0 mm apart" in c.stats.content
