@@ -7,21 +7,17 @@ field."""
 from __future__ import annotations
 
 import base64
-import socket
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
-import uvicorn
 
-from app.api import ApiSettings, create_api
 from app.api.planning import plan_item
 from app.api.schemas import PlanSummaryResponse, RobotList
 from app.api.settings import PlanLimits
+from app.bench.rest import api_server
 from ff3d.data import list_robots
 
 PKG = Path(__file__).resolve().parents[2] / "data" / "robots" / "kr6r700sixx_support"
@@ -42,21 +38,8 @@ def _inline_kuka() -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def base_url() -> Iterator[str]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    config = uvicorn.Config(create_api(ApiSettings(workers=1)), log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    while not server.started:
-        assert thread.is_alive(), "uvicorn did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(timeout=60)
-    sock.close()
+    with api_server(workers=1) as url:  # uvicorn on a free loopback port, pool warm
+        yield url
 
 
 def test_robots_lists_each_arm_with_its_ik(base_url: str) -> None:

@@ -3,40 +3,24 @@
 from __future__ import annotations
 
 import socket
-import threading
-import time
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
-import uvicorn
 
-from app.api import ApiSettings, create_api
+from app.api import ApiSettings
 from app.api.pool import WARM_UP_SCENE
 from app.api.schemas import BatchResponse, PlanResponse, PlanSummaryResponse
+from app.bench.rest import api_server
 
 SCENE = WARM_UP_SCENE
 
 
 @pytest.fixture(scope="module")
 def base_url() -> Iterator[str]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    config = uvicorn.Config(create_api(ApiSettings(workers=2)), log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    while not server.started:  # startup includes warming the workers
-        assert thread.is_alive(), "uvicorn did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(timeout=60)
-    assert not thread.is_alive()
-    sock.close()
+    with api_server(workers=2) as url:  # uvicorn on a free loopback port, pool warm
+        yield url
 
 
 def test_health_plan_and_batch_over_http(base_url: str) -> None:
