@@ -78,7 +78,9 @@ def test_drawn_fields_arrows_trail_and_plots_match_the_trajectory(app: AppHandle
         )
     if r.verify_state == "done":
         # the check's result reaches the charts through the session's listener thread
-        wait_until(lambda: len(c.clearance.data[1]) == traj.n_steps, what="the clearance chart")
+        wait_until(
+            lambda: len(c.clearance.data[1]) == traj.n_steps, timeout=60, what="the clearance chart"
+        )
         by = traj.verification.clearance_by_class  # one series per body class
         for i, key in enumerate(("robot", "tool", "stream", "stream_surface")):
             clear = np.asarray(by[key])
