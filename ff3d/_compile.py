@@ -14,16 +14,42 @@ times, which an installer does not keep.
 
 The cache folders themselves are numba's (``NUMBA_CACHE_DIR`` if set, else the
 ``__pycache__`` beside the source, else the user's cache folder).
+
+**Plain Python while the kernels compile.** Compiling every kernel takes about a minute
+of CPU, once after an install; a plan in plain Python (numba off: the same code, run by
+the interpreter) takes a few seconds. A process that plans once (the command line) asks
+:func:`choose_kernels` before it imports a kernel: compiled if a compile of the whole
+set has finished on this machine for these sources (:func:`kernels_ready`, a marker in
+the cache folder that :func:`mark_kernels_ready` writes), else plain Python, while the
+caller compiles them in the background for the next run. ``FF3D_KERNELS`` overrides it:
+``compiled``, ``python`` or ``auto`` (the default).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from numba.core import caching
+from numba.core import config as _numba_config
+
+#: numba's settings (set from the environment at its import: untyped attributes).
+config: Any = _numba_config
+
+#: The environment variable that overrides :func:`choose_kernels`.
+KERNELS_ENV = "FF3D_KERNELS"
+KernelMode = Literal["compiled", "python"]
+#: The modules that define compiled kernels (all of them must be imported after the
+#: choice: numba reads its switch when a kernel is defined).
+KERNEL_MODULES = (
+    "ff3d._distance", "ff3d._clearance", "ff3d._step", "ff3d._ik_common", "ff3d._ik_numeric",
+    "ff3d.coat", "ff3d.field", "ff3d.geometry", "ff3d.ik", "ff3d.reach", "ff3d.robot",
+    "ff3d.stream", "ff3d.transforms",
+)  # fmt: skip
 
 #: Source file (absolute) -> the files its kernels' code comes from (itself included).
 _SOURCES: dict[str, tuple[Path, ...]] = {}
@@ -95,4 +121,127 @@ class _SourcesLocator(caching._CacheLocator):
         return None
 
 
-__all__ = ["key_on_sources", "sources_digest"]
+def _package_digest() -> str:
+    """SHA-256 of every source file of the ``ff3d`` package, numba's version, Python's
+    and the CPU numba compiles for (what a compiled kernel depends on)."""
+    import llvmlite.binding as ll
+    import numba
+
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    cpu = config.CPU_NAME or ll.get_host_cpu_name()
+    features = config.CPU_FEATURES or ll.get_host_cpu_features().flatten()
+    h.update(f"{numba.__version__}|{sys.version}|{cpu}|{features}".encode())
+    return h.hexdigest()
+
+
+def cache_folder() -> Path | None:
+    """The folder numba caches the step loop's kernels in (None: numba has no writable
+    cache folder here); the marker of :func:`kernels_ready` is kept there."""
+
+    def probe() -> None:  # numba's locators want a function of the file
+        pass
+
+    step_file = str(Path(__file__).with_name("_step.py"))
+    classes: list[Any] = list(caching.CacheImpl._locator_classes)
+    for cls in classes:
+        if cls is _SourcesLocator:
+            continue
+        loc = cls.from_function(probe, step_file)
+        if loc is not None:
+            return Path(loc.get_cache_path())
+    return None
+
+
+def _marker() -> Path | None:
+    folder = cache_folder()
+    return None if folder is None else folder / f"ff3d-kernels-{_package_digest()[:20]}.ready"
+
+
+def kernels_ready() -> bool:
+    """Every kernel has been compiled into numba's cache on this machine for the sources
+    installed now (:func:`mark_kernels_ready` said so)."""
+    marker = _marker()
+    return marker is not None and marker.is_file()
+
+
+def mark_kernels_ready() -> None:
+    """Say that the kernels are compiled and cached (after compiling all of them)."""
+    marker = _marker()
+    if marker is not None:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text("compiled\n")
+
+
+def plain_python() -> bool:
+    """This process runs the kernels in plain Python (numba is off)."""
+    return bool(config.DISABLE_JIT)
+
+
+def choose_kernels() -> KernelMode:
+    """Compiled kernels if they are ready (or ``FF3D_KERNELS=compiled``), else plain
+    Python for this process. Call it before any kernel module is imported; once one is,
+    the kernels are compiled ones whatever it says."""
+    wanted = os.environ.get(KERNELS_ENV, "auto").strip().lower()
+    if wanted not in ("auto", "compiled", "python"):
+        raise ValueError(f"{KERNELS_ENV}={wanted!r}: expected auto, compiled or python")
+    mode: KernelMode
+    if wanted == "auto":
+        mode = "compiled" if kernels_ready() else "python"
+    else:
+        mode = "compiled" if wanted == "compiled" else "python"
+    if mode == "python" and not any(m in sys.modules for m in KERNEL_MODULES):
+        config.DISABLE_JIT = True
+    return "python" if plain_python() else "compiled"
+
+
+def use_plain_kernels(prefixes: tuple[str, ...] = ("ff3d", "app")) -> Callable[[], None]:
+    """Run this process's kernels in plain Python from now on, for a while: the kernel
+    modules are imported, and every name in a module of ``prefixes`` that holds an
+    ``ff3d`` kernel is rebound to the kernel's Python function (whose own callees are
+    names in its module: rebound too). Returns the function that binds the kernels back
+    (every module then, including those imported meanwhile); a kernel called after that
+    is compiled, or loaded from the cache a compile-ahead filled.
+
+    For a process that must not compile in its own interpreter while a compile runs
+    elsewhere (the app's, whose event loop it would starve)."""
+    import importlib
+
+    from numba.core.dispatcher import Dispatcher
+
+    for name in KERNEL_MODULES:
+        importlib.import_module(name)
+    kernels: dict[int, Any] = {}  # id of a kernel's Python function -> the kernel
+
+    def ours(module: str) -> bool:
+        return any(module == p or module.startswith(p + ".") for p in prefixes)
+
+    def sweep(plain: bool) -> None:
+        for mod in list(sys.modules.values()):
+            if mod is None or not ours(getattr(mod, "__name__", "")):
+                continue
+            names = vars(mod)
+            for key, value in list(names.items()):
+                if plain and isinstance(value, Dispatcher) and ours(value.py_func.__module__):
+                    kernels[id(value.py_func)] = value
+                    names[key] = value.py_func
+                elif not plain and id(value) in kernels and kernels[id(value)].py_func is value:
+                    names[key] = kernels[id(value)]
+
+    sweep(True)
+    return lambda: sweep(False)
+
+
+__all__ = [
+    "KERNELS_ENV",
+    "cache_folder",
+    "choose_kernels",
+    "kernels_ready",
+    "key_on_sources",
+    "mark_kernels_ready",
+    "plain_python",
+    "sources_digest",
+    "use_plain_kernels",
+]

@@ -201,11 +201,11 @@ def _kernel_args(prep: PreparedPlan) -> tuple:
 def _compile(args: tuple, spots: np.ndarray, R_plan: np.ndarray, F: int) -> float:
     """Run the step loop on the first step alone; the seconds it took if that compiled
     it (or loaded it from numba's cache) for these argument types, else 0."""
-    before = len(_STEP_LOOP.overloads)
+    before = len(getattr(_STEP_LOOP, "overloads", ()))
     t = time.perf_counter()
     _STEP_LOOP(*args[:-1], spots[:1], R_plan[:1], args[-1], new_outputs(1, F))
     elapsed = time.perf_counter() - t
-    return elapsed if len(_STEP_LOOP.overloads) > before else 0.0
+    return elapsed if len(getattr(_STEP_LOOP, "overloads", ())) > before else 0.0
 
 
 def _trajectory(

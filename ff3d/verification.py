@@ -76,6 +76,7 @@ from ff3d._bodies import (
     minima,
 )
 from ff3d._clearance import clearance_steps_nb
+from ff3d._compile import plain_python
 from ff3d._fcl_check import FclScene, Found, reference_distances, resolve_events
 from ff3d.geometry import MeshBVH, ObstacleSet
 from ff3d.trajectory import PreparedPlan, Trajectory, Verification
@@ -116,7 +117,11 @@ def verify(
     t0 = time.perf_counter()
     inp = checked_inputs(traj, prep, stream_stop_m)
     b = bodies(prep, inp)
-    return _verification(prep, inp, b, _fast_distances(prep, inp, b), t0)
+    if plain_python():  # numba is off (compiling meanwhile): FCL is faster than the
+        found = reference_distances(prep, inp, b)  # compiled loop run by the interpreter
+    else:
+        found = _fast_distances(prep, inp, b)
+    return _verification(prep, inp, b, found, t0)
 
 
 def verify_reference(
