@@ -59,6 +59,10 @@ EXIT_BAD_INPUT = 2
 ONE_SHOT_COMMANDS = frozenset({"plan", "check", "scenes", "export-scene", "robot"})
 #: The youngest generation's collection threshold for those (Python's default is 700).
 ONE_SHOT_GC_THRESHOLD = 10_000
+#: The one-shot commands that run the planner's kernels: in plain Python while no
+#: compile of them is ready (the first run after an install), which starts one in the
+#: background for the next run (:func:`ff3d._compile.choose_kernels`).
+KERNEL_COMMANDS = frozenset({"plan", "check", "robot"})
 
 
 class CLIError(Exception):
@@ -273,6 +277,9 @@ def _token(args: argparse.Namespace) -> str | None:
 
 
 def cmd_app(args: argparse.Namespace) -> int:
+    from app.plain_planner import start_early
+
+    start_early()  # nothing compiled yet: the plain-Python planner starts before the server
     from app.serve import run_app_server
 
     token = _token(args)
@@ -293,6 +300,9 @@ def cmd_api(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    from app.plain_planner import start_early
+
+    start_early()
     from app.serve import run_serve
 
     token = _token(args)
@@ -413,6 +423,27 @@ def _ray_option(p: argparse.ArgumentParser) -> None:
         help="run POST /sweeps on this Ray cluster ('local': Ray on this machine; "
         "default: the API's planning pool)",
     )
+
+
+def _choose_kernels() -> None:
+    """Compiled kernels if they are ready, else plain Python for this run and a compile
+    of them started in the background (said on stderr)."""
+    from ff3d._compile import KERNELS_ENV, choose_kernels
+
+    try:
+        mode = choose_kernels()
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    if mode == "python" and os.environ.get(KERNELS_ENV, "auto").strip().lower() == "auto":
+        from app.compile_ahead import compile_in_background
+
+        started = compile_in_background()
+        print(
+            "note: the planner's kernels are not compiled yet (the first run after an "
+            "install); this run uses them in plain Python"
+            + (", and they compile in the background for the next run" if started else ""),
+            file=sys.stderr,
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -542,6 +573,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if whole_process:
         gc.set_threshold(ONE_SHOT_GC_THRESHOLD, *gc.get_threshold()[1:])
     try:
+        if whole_process and args.command in KERNEL_COMMANDS:
+            _choose_kernels()
         return int(args.func(args))
     except (CLIError, InputError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -1,7 +1,10 @@
-"""Shared fixtures: a seeded generator and the paper's robot."""
+"""Shared fixtures: the kernels compiled once for the whole run, a seeded generator and
+the paper's robot."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +15,18 @@ from ff3d.robot import Robot, load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "artifacts"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels() -> None:
+    """Every kernel compiled into numba's cache before the first test, as the app's
+    compile-ahead does (``python -m app.compile_ahead``): each process the tests start
+    (command lines, API workers, apps) then loads them instead of compiling its own, and
+    a command line runs them compiled, not in plain Python as on a fresh install."""
+    subprocess.run(
+        [sys.executable, "-m", "app.compile_ahead"], cwd=ROOT, check=True, timeout=900,
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
 
 
 @pytest.fixture

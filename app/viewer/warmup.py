@@ -4,10 +4,13 @@ The planner's numba kernels are compiled once after an install (about half a min
 and cached on disk; later runs load them in about a second. Compiling holds the
 interpreter most of that time, so in the app's own process it would starve viser's
 event loop (a page that connects meanwhile stays blank). At start-up the app therefore
-runs ``python -m app.viewer.warmup`` beside itself: the child plans and checks the
+runs ``python -m app.compile_ahead`` beside itself: the child plans and checks the
 default scene, which compiles the kernels into numba's cache (or just loads them), and
-reports on its stdout whether it compiles; the app's planner waits for it and then
-loads the cached kernels.
+reports on its stdout whether it compiles. If they were compiled before (the marker of
+:func:`ff3d._compile.kernels_ready`), the app's planner waits for it (a second or two)
+and then loads the cached kernels; if not (the first start after an install), the app
+plans in plain Python meanwhile (:mod:`app.plain_planner`) and draws with its kernels'
+Python functions (:func:`ff3d._compile.use_plain_kernels`), compiling nothing itself.
 
 Whether a kernel is compiled rather than loaded is what numba says: its
 ``numba:compile`` event fires for a compile and never for a cache hit. The app's own
@@ -24,7 +27,9 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Literal
+
+from app.compile_ahead import watch_compiles
 
 log = logging.getLogger(__name__)
 
@@ -35,68 +40,6 @@ COMPILE_ESTIMATE_S = 30.0
 MAX_WAIT_S = 300.0
 
 WarmState = Literal["idle", "starting", "compiling", "done", "failed"]
-
-
-class _CompileWatch:
-    """Counts the numba compiles running now in this process (``numba:compile``)."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self.running = 0
-        self.since: float | None = None  # monotonic time the current compiles began
-        self.total = 0
-        self.listeners: list[Callable[[bool], None]] = []
-
-    def started(self) -> None:
-        with self._lock:
-            self.running += 1
-            self.total += 1
-            first = self.running == 1
-            if first:
-                self.since = time.monotonic()
-        if first:
-            self._tell(True)
-
-    def ended(self) -> None:
-        with self._lock:
-            self.running = max(0, self.running - 1)
-            last = self.running == 0
-            if last:
-                self.since = None
-        if last:
-            self._tell(False)
-
-    def _tell(self, compiling: bool) -> None:
-        for cb in list(self.listeners):
-            try:
-                cb(compiling)
-            except Exception:  # a listener's bug must not break a compile
-                log.exception("compile listener failed")
-
-
-_WATCH: _CompileWatch | None = None
-_WATCH_LOCK = threading.Lock()
-
-
-def watch_compiles() -> _CompileWatch:
-    """This process's numba compiles, watched from the first call on (idempotent)."""
-    global _WATCH
-    with _WATCH_LOCK:
-        if _WATCH is None:
-            from numba.core import event
-
-            watch = _CompileWatch()
-
-            class _Listener(event.Listener):  # type: ignore[misc]
-                def on_start(self, ev: Any) -> None:
-                    watch.started()
-
-                def on_end(self, ev: Any) -> None:
-                    watch.ended()
-
-            event.register("numba:compile", _Listener())
-            _WATCH = watch
-        return _WATCH
 
 
 def kernels_loaded() -> bool:
@@ -135,7 +78,7 @@ class Warmup:
                 self.seconds = 0.0
                 self._set("done")
                 return
-            cmd = [sys.executable, "-m", "app.viewer.warmup"]
+            cmd = [sys.executable, "-m", "app.compile_ahead"]
             try:
                 self._proc = subprocess.Popen(
                     cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
@@ -146,6 +89,11 @@ class Warmup:
                 return
             self._set("starting")
         threading.Thread(target=self._read, name="ff3d-warmup", daemon=True).start()
+
+    @property
+    def busy(self) -> bool:
+        """The child is starting or compiling."""
+        return self.state in ("starting", "compiling")
 
     def _set(self, state: WarmState) -> None:
         self.state = state
@@ -199,38 +147,4 @@ class Warmup:
                 proc.kill()
 
 
-def _say(**msg: Any) -> None:
-    print(json.dumps(msg), flush=True)
-
-
-def main() -> int:
-    """The child: plan and check the default scene (the kernels do not depend on the
-    scene), saying on stdout when it starts compiling and when it is done."""
-    from app.defaults import DEFAULT_SCENE
-
-    t0 = time.perf_counter()
-    said: list[bool] = []
-
-    def compiling(on: bool) -> None:
-        if on and not said:
-            said.append(True)
-            _say(compiling=True)
-
-    watch_compiles().listeners.append(compiling)
-    from ff3d.data import scene_file
-    from ff3d.planner import plan, prepare
-    from ff3d.scene import load_scene
-    from ff3d.verification import verify
-
-    scene = load_scene(scene_file(DEFAULT_SCENE))
-    prep = prepare(scene)
-    verify(plan(scene, prepared=prep), prep)
-    from ff3d.coat import warm_up as warm_up_coat  # a coverage path's coat
-
-    warm_up_coat()
-    _say(done=True, seconds=time.perf_counter() - t0, compiled=bool(said))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+__all__ = ["COMPILE_ESTIMATE_S", "Warmup", "kernels_loaded", "watch_compiles"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 from app.cli import ONE_SHOT_COMMANDS, ONE_SHOT_GC_THRESHOLD
 
@@ -46,3 +47,52 @@ def test_a_server_command_keeps_the_defaults() -> None:
     rc, threshold, frozen, _ = _probe("", ["app", "--token", "short"])
     assert rc == "2"
     assert int(threshold) != ONE_SHOT_GC_THRESHOLD and frozen == "False"
+
+
+def test_the_first_plan_after_an_install_runs_in_plain_python_and_compiles_behind(
+    tmp_path: Path,
+) -> None:
+    """An empty kernel cache (a fresh install): the plan is made at once in plain Python,
+    said on stderr, and a compile of the kernels starts in a process of its own, which
+    holds the cache folder's lock (stopped here: the bench measures it to the end)."""
+    import os
+    import signal
+    import time
+
+    from app.compile_ahead import LOCK_NAME
+
+    cache = tmp_path / "cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    env.pop("FF3D_KERNELS", None)
+    cold = subprocess.run(
+        [sys.executable, "-m", "app.cli", "plan", "case2_wall"],
+        capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    pid = 0
+    deadline = time.monotonic() + 60
+    locks = list(cache.rglob(LOCK_NAME))
+    while not pid and time.monotonic() < deadline:
+        locks = locks or list(cache.rglob(LOCK_NAME))
+        text = locks[0].read_text().strip() if locks else ""
+        pid = int(text) if text else 0
+        time.sleep(0.1)
+    try:
+        assert cold.returncode == 0, cold.stderr
+        assert "this run uses them in plain Python" in cold.stderr
+        assert "they compile in the background for the next run" in cold.stderr
+        assert pid, "no background compile took the cache folder's lock"
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        assert b"app.compile_ahead" in cmdline and b"--background" in cmdline
+    finally:
+        if pid:
+            os.kill(pid, signal.SIGTERM)
+    warm = subprocess.run(
+        [sys.executable, "-m", "app.cli", "plan", "case2_wall"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert warm.returncode == 0 and "plain Python" not in warm.stderr  # the suite's cache
+
+    def rows(out: str) -> list[str]:  # the summary but its times
+        return [r for r in out.splitlines() if " time " not in r]
+
+    assert rows(cold.stdout) == rows(warm.stdout)
