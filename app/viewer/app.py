@@ -198,14 +198,18 @@ class ViewerApp:
         """What the work line shows now."""
         now = time.monotonic()
         compiling = None
-        if self.warmup.state == "compiling" and self.warmup.compile_started_at is not None:
-            compiling = now - self.warmup.compile_started_at
+        plain = self.session.plain_active()  # plans meanwhile (plain Python): shown as such
+        warm = self.warmup
+        if not plain and warm.state == "compiling" and warm.compile_started_at is not None:
+            compiling = now - warm.compile_started_at
         elif self.compiles.running and self.compiles.since is not None:
             compiling = now - self.compiles.since
         with self._lock:
             result, unreachable = self.result, dict(self.unreachable)
         n = 0 if result is None else len(status.plan_warnings(result, unreachable))
-        return work_state(self.warmup.state, compiling, self.session.generation, result, n)
+        return work_state(
+            self.warmup.state, compiling, self.session.generation, result, n, plain=plain
+        )
 
     def _edited(self, generation: int) -> None:
         """An edit: draw the scene, say "planning", and dim the plan drawn if the new one

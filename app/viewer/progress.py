@@ -57,12 +57,21 @@ class Work:
     animated: bool
 
 
+#: What the line adds while plans are made in plain Python.
+PLAIN_NOTE = (
+    " The planner compiles in the background (the first start after an install, about"
+    f" {COMPILE_ESTIMATE_S:.0f} s); meanwhile each plan takes a few seconds."
+)
+
+
 def work_state(
     warm: WarmState,
     compiling_for_s: float | None,
     generation: int,
     result: PlanResult | None,
     n_warnings: int = 0,
+    *,
+    plain: bool = False,
 ) -> Work:
     """The state to show.
 
@@ -73,6 +82,8 @@ def work_state(
         generation: the session's newest edit.
         result: the newest plan published (possibly of an older edit).
         n_warnings: the warnings listed for ``result``.
+        plain: plans are made in plain Python while the kernels compile (the first
+            start after an install, :mod:`app.plain_planner`).
     """
     if compiling_for_s is not None:
         est = COMPILE_ESTIMATE_S
@@ -83,12 +94,12 @@ def work_state(
             min(60.0, 60.0 * compiling_for_s / est),
             True,
         )
-    if warm == "starting" and (result is None or result.generation < generation):
+    if warm == "starting" and not plain and (result is None or result.generation < generation):
         return Work("starting", "Starting the planner (loading its compiled kernels)…", 5.0, True)
     if result is None or result.generation < generation:
         again = result is not None and result.traj is not None
         text = "Re-planning… (the previous plan is drawn, dimmed)" if again else "Planning…"
-        return Work("planning", text, 65.0, True)
+        return Work("planning", text + (PLAIN_NOTE if plain else ""), 65.0, True)
     if result.traj is None:
         return Work("failed", f"Failed: {result.error}", 100.0, False)
     traj = result.traj
@@ -105,7 +116,8 @@ def work_state(
     if result.verify_state == "failed":
         return Work("failed", f"Failed: the exact check: {result.verify_message}", 100.0, False)
     note = f", {n_warnings} warning{'s' if n_warnings != 1 else ''} below" if n_warnings else ""
-    return Work("ready", f"Ready: {traj.n_steps} steps planned and checked{note}.", 100.0, False)
+    ready = f"Ready: {traj.n_steps} steps planned and checked{note}."
+    return Work("ready", ready + (PLAIN_NOTE if plain else ""), 100.0, False)
 
 
 class WorkStatus:

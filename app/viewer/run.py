@@ -4,6 +4,7 @@ and the measurements) and :func:`run_app` (``ff3d app``, until Ctrl-C)."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,10 +12,12 @@ from typing import Any
 import viser
 
 from app.defaults import DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
+from app.plain_planner import PlainPlanner, take_early
 from app.session_store import SessionSaver, SessionStore, restore_session
 from app.viewer.app import ViewerApp
 from app.viewer.session import Session
-from app.viewer.warmup import Warmup
+from app.viewer.warmup import WarmState, Warmup, kernels_loaded
+from ff3d._compile import kernels_ready, use_plain_kernels
 from ff3d.data import scene_file
 from ff3d.errors import SceneError
 from ff3d.scene import Scene, load_scene
@@ -40,6 +43,7 @@ class AppHandle:
     session: Session
     app: ViewerApp
     saver: SessionSaver | None = None
+    plain: PlainPlanner | None = None  # plans in plain Python while the kernels compile
 
     @property
     def url(self) -> str:
@@ -47,6 +51,8 @@ class AppHandle:
 
     def stop(self) -> None:
         self.app.close()
+        if self.plain is not None:
+            self.plain.close()
         if self.saver is not None:
             self.saver.close()  # what the last edits left is saved
         self.server.stop()
@@ -83,7 +89,9 @@ def start_app(
     default :data:`~app.defaults.DEFAULT_SCENE`) loaded; ``port=0`` picks a free port.
 
     The planner's kernels are made ready beside it from the start (compile-ahead,
-    :mod:`app.viewer.warmup`); its first plan waits for them. ``plan=False`` leaves the
+    :mod:`app.viewer.warmup`); its first plan waits for them if they are compiled
+    already (a second or two to load them), else it plans in plain Python in a child
+    (:mod:`app.plain_planner`, a few seconds per plan) until they are. ``plan=False`` leaves the
     planners stopped until ``handle.session.start()`` (a page then shows "Planning…").
 
     With ``session_dir`` the editing session (scene and undo history) is saved there as
@@ -94,11 +102,26 @@ def start_app(
     """
     loaded, restore = _restored(scene, session_dir, new)
     warmup = Warmup()
+    plain = take_early()  # started by ``ff3d app`` while it imported the server
+    if kernels_loaded() or kernels_ready():
+        if plain is not None:
+            plain.close()
+        plain = None
+    elif plain is None:
+        plain = PlainPlanner()
     warmup.start()  # before the server: compiling starts while viser starts up
+    if plain is not None:  # nothing compiled yet: this process draws with plain kernels
+        if plan:
+            plain.plan_ahead(loaded)  # planned while this process builds its view
+        bind_back = use_plain_kernels()
+        warmup.listeners.append(lambda state: _compiled(state, plain, bind_back))
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
     saver = None
     try:
-        session = Session(loaded, start=False, before_first_plan=warmup.wait)
+        session = Session(
+            loaded, start=False, before_first_plan=None if plain else warmup.wait,
+            plain=None if plain is None else (lambda: plain if warmup.busy else None),
+        )  # fmt: skip
         if restore is not None:
             store, saved = restore
             if saved is not None:
@@ -114,9 +137,19 @@ def start_app(
         if saver is not None:
             saver.close()
         warmup.close()
+        if plain is not None:
+            plain.close()
         server.stop()
         raise
-    return AppHandle(server=server, session=session, app=app, saver=saver)
+    return AppHandle(server=server, session=session, app=app, saver=saver, plain=plain)
+
+
+def _compiled(state: WarmState, plain: PlainPlanner, bind_back: Callable[[], None]) -> None:
+    """The compile-ahead is done (or failed): this process's kernels are compiled ones
+    again, and the session plans here from now on."""
+    if state in ("done", "failed"):
+        bind_back()
+        plain.close()
 
 
 def run_app(

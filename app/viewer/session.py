@@ -30,13 +30,16 @@ import threading
 import time
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from ff3d.errors import report
 from ff3d.planner import plan, prepare
 from ff3d.scene import Scene, scene_from_dict, scene_to_dict
 from ff3d.trajectory import PreparedPlan, Trajectory
 from ff3d.verification import verify
+
+if TYPE_CHECKING:
+    from app.plain_planner import PlainPlanner
 
 log = logging.getLogger(__name__)
 
@@ -133,6 +136,9 @@ class Session:
         start: start the worker threads now (tests may start them later).
         before_first_plan: called once on the planner thread before its first plan (the
             app waits there for its compile-ahead, :mod:`app.viewer.warmup`).
+        plain: the planner to ask instead of this process's, for as long as it returns
+            one (:class:`app.plain_planner.PlainPlanner`: the app's first start after
+            an install plans in plain Python while its kernels compile).
     """
 
     def __init__(
@@ -143,6 +149,7 @@ class Session:
         verify: bool = True,
         start: bool = True,
         before_first_plan: Callable[[], object] | None = None,
+        plain: Callable[[], PlainPlanner | None] | None = None,
     ):
         self._cond = threading.Condition(threading.RLock())
         self._scene = scene
@@ -159,6 +166,7 @@ class Session:
         self._scene_listeners: list[SceneListener] = []
         self._stage_listeners: list[StageListener] = []
         self._before_first_plan = before_first_plan
+        self._plain = plain or (lambda: None)
         self.compare_enabled = compare
         self.verify_enabled = verify
         self._threads = [
@@ -400,8 +408,12 @@ class Session:
         if missing is not None:
             return PlanResult(gen, scene, None, None, error=missing, edited_at=edited_at)
         try:
-            prep = prepare(scene)
-            traj = plan(scene, prepared=prep)
+            remote = self._plain()
+            if remote is not None:
+                prep, traj = remote.prepare_plan(scene)
+            else:
+                prep = prepare(scene)
+                traj = plan(scene, prepared=prep)
         except Exception as e:
             return PlanResult(gen, scene, None, None, error=describe_error(e), edited_at=edited_at)
         state: VerifyState = "pending" if self.verify_enabled else "off"
@@ -448,7 +460,9 @@ class Session:
         self._enter(job.generation, "comparing")
         try:
             off = job.scene.replace(planner=dataclasses.replace(job.scene.planner, fields=False))
-            cmp = plan(off, prepared=dataclasses.replace(job.prepared, scene=off))
+            prep_off = dataclasses.replace(job.prepared, scene=off)
+            remote = self._plain()
+            cmp = plan(off, prepared=prep_off) if remote is None else remote.plan(off, prep_off)
         except Exception as e:  # no comparison (a bug is logged); the check goes on
             describe_error(e)
             return self._publish(job.generation, compare_state="failed")
@@ -458,7 +472,7 @@ class Session:
         assert job.traj is not None and job.prepared is not None
         self._enter(job.generation, "checking")
         try:
-            v = verify(job.traj, job.prepared)
+            v = self._check(job.traj, job.prepared)
         except Exception as e:
             self._publish(job.generation, verify_state="failed", verify_message=describe_error(e))
             return
@@ -473,12 +487,21 @@ class Session:
         self._enter(gen, "checking_compare")
         cmp = r.compare
         try:
-            v = verify(cmp, dataclasses.replace(r.prepared, scene=cmp.scene))
+            v = self._check(cmp, dataclasses.replace(r.prepared, scene=cmp.scene))
         except Exception as e:  # the plan's own check stands; this one says why not
             describe_error(e)
             self._publish(gen, compare_state="failed")
             return
         self._publish(gen, compare=dataclasses.replace(cmp, verification=v), compare_state="done")
+
+    def plain_active(self) -> bool:
+        """Plans are made in plain Python now (the kernels still compile)."""
+        return self._plain() is not None
+
+    def _check(self, traj: Trajectory, prep: PreparedPlan) -> Any:
+        """The exact check, here or by the plain-Python planner while there is one."""
+        remote = self._plain()
+        return verify(traj, prep) if remote is None else remote.verify(traj, prep)
 
     def _publish(self, gen: int, *, verification: Any = None, **changes: Any) -> bool:
         """Update the newest result if it still is ``gen``; False if it is stale."""
