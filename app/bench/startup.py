@@ -2,7 +2,8 @@
 ``ff3d plan case1_ceiling`` (start-up, imports, loading the compiled kernels from their
 cache, preparing, planning, the exact check, the summary), of ``ff3d --help`` and
 ``ff3d scenes``, and of the first plan after an install (an empty numba cache in a
-temporary folder: every kernel compiled).
+temporary folder: the plan in plain Python while every kernel compiles in the
+background; :func:`first_plan`, and the app's, :func:`app_first_plan`).
 
 Each is a fresh process, timed from outside like a user's shell (hyperfine-style: a
 warm-up run, then repeats; the median and the fastest are kept, the fastest being the
@@ -88,11 +89,79 @@ def wall_times(args: list[str], repeats: int, cmd: list[str] = FF3D) -> dict[str
 
 def first_plan(scene: str = "case1_ceiling") -> dict[str, float]:
     """``ff3d plan SCENE`` with an empty numba cache (a new temporary folder, as after a
-    fresh install): wall and CPU (s)."""
+    fresh install): wall and CPU (s) of that first run (its kernels in plain Python, a
+    compile of them started in the background), how long after its start the background
+    compile had them ready (``compiled_after_s``), and the wall and CPU of the run after
+    that (compiled kernels, loaded from the cache it filled)."""
     with tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env.pop("FF3D_KERNELS", None)
+        t0 = time.perf_counter()
         wall, cpu = _timed([*FF3D, "plan", scene], env=env)
-    return {"wall_s": wall, "cpu_s": cpu}
+        deadline = t0 + 900
+        while not any(Path(cache).rglob("ff3d-kernels-*.ready")):
+            if time.perf_counter() > deadline:
+                raise RuntimeError("the background compile did not finish in 900 s")
+            time.sleep(0.2)
+        ready = time.perf_counter() - t0
+        time.sleep(1.0)  # the compile's process writes its last line and exits
+        wall2, cpu2 = _timed([*FF3D, "plan", scene], env=env)
+    return {
+        "wall_s": wall, "cpu_s": cpu, "compiled_after_s": ready,
+        "next_wall_s": wall2, "next_cpu_s": cpu2,
+    }  # fmt: skip
+
+
+def app_first_plan(scene: str = "case1_ceiling") -> dict[str, Any]:
+    """The app's first plan after an install: a fresh process starting the app as ``ff3d
+    app`` does (:func:`app.plain_planner.start_early`, then
+    :func:`app.viewer.run.start_app`) with an empty numba cache; the wall-clock from its
+    start to the first plan drawn (``drawn_s``) and exactly checked (``verified_s``), and
+    whether it planned in plain Python."""
+    with tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env.pop("FF3D_KERNELS", None)
+        t0 = time.perf_counter()
+        p = subprocess.Popen(
+            [sys.executable, "-m", "app.bench.startup", "--app-first", scene],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True,
+            cwd=tempfile.gettempdir(),
+        )  # fmt: skip
+        assert p.stdout is not None
+        out: dict[str, Any] = {}
+        for line in p.stdout:
+            if line.startswith("{"):
+                msg = json.loads(line)
+                out[f"{msg.pop('event')}_s"] = time.perf_counter() - t0
+                out.update(msg)
+        if p.wait(timeout=120) != 0 or "verified_s" not in out:
+            raise RuntimeError(f"the app's first plan: exit {p.returncode}, {out}")
+    return out
+
+
+def _app_first_child(scene: str) -> None:
+    """:func:`app_first_plan`'s child: say when the first plan is drawn and checked."""
+    from app.plain_planner import start_early
+
+    start_early()
+    from app.compile_ahead import watch_compiles
+    from app.viewer.run import start_app
+
+    compiles = watch_compiles()
+    h = start_app(scene, port=0)
+    try:
+        r = h.app.wait_drawn(1, timeout=600)
+        said = {"plain": h.plain is not None, "compiles_here": compiles.total}
+        print(json.dumps({"event": "drawn", **said}), flush=True)
+        deadline = time.monotonic() + 600
+        while (r := h.session.latest) is not None and r.verify_state == "pending":
+            if time.monotonic() > deadline:
+                break
+            time.sleep(0.01)
+        state = None if r is None else r.verify_state
+        print(json.dumps({"event": "verified", "verify_state": state}), flush=True)
+    finally:
+        h.stop()
 
 
 def kernel_compiles(scene: str = "case1_ceiling") -> dict[str, Any]:
@@ -104,7 +173,7 @@ def kernel_compiles(scene: str = "case1_ceiling") -> dict[str, Any]:
     ``numba_cpu_s`` is numba's own helpers (array constructors, sorting) compiled with
     them, ``cpu_incl_s`` the most a kernel's compile took with its callees."""
     with tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "FF3D_KERNELS": "compiled"}
         p = subprocess.run(
             [sys.executable, "-m", "app.bench.startup", "--kernels", scene],
             capture_output=True, env=env, timeout=1800, cwd=tempfile.gettempdir(), text=True,
@@ -199,7 +268,9 @@ def bench_startup(quick: bool) -> dict[str, Any]:
     help_ = wall_times(["--help"], repeats)
     scenes = wall_times(["scenes"], repeats)
     first = first_plan()
+    app_first = app_first_plan()
     return {
+        "app_first_plan": app_first,
         "cli_plan": plan,
         "plan_imports": imports,
         "cli_help": help_,
@@ -232,7 +303,26 @@ def lines(r: dict[str, Any]) -> list[str]:
         row("ff3d --help", r["cli_help"], "<= 0.5 s"),
         row("ff3d scenes", r["cli_scenes"], "<= 0.5 s"),
         f"  {'first plan, empty numba cache':30s} {f['wall_s']:6.2f} s wall, CPU {f['cpu_s']:.2f} s"
-        "   (target <= 5 s)",
+        "   (target <= 5 s; its kernels in plain Python)",
+        *(
+            [
+                f"    {'compiled in the background':28s} {f['compiled_after_s']:6.2f} s after its"
+                f" start; the plan after that {f['next_wall_s']:.2f} s wall,"
+                f" CPU {f['next_cpu_s']:.2f} s (compiled)"
+            ]
+            if "compiled_after_s" in f
+            else []
+        ),
+        *(
+            [
+                f"  {'app, first start, empty cache':30s} {a['verified_s']:6.2f} s to the first"
+                f" plan checked ({a['drawn_s']:.2f} s drawn; "
+                + ("in plain Python" if a.get("plain") else "compiled")
+                + f", {a.get('compiles_here', 0)} compiles in the app's process)   (target <= 5 s)"
+            ]
+            if (a := r.get("app_first_plan"))
+            else []
+        ),
     ]
 
 
@@ -250,5 +340,7 @@ __all__ = [
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--kernels":
         _kernel_compiles_child(sys.argv[2])
+    elif len(sys.argv) == 3 and sys.argv[1] == "--app-first":
+        _app_first_child(sys.argv[2])
     else:
-        raise SystemExit("usage: python -m app.bench.startup --kernels SCENE")
+        raise SystemExit("usage: python -m app.bench.startup --kernels|--app-first SCENE")
