@@ -198,21 +198,21 @@ def choose_kernels() -> KernelMode:
 
 
 def use_plain_kernels(prefixes: tuple[str, ...] = ("ff3d", "app")) -> Callable[[], None]:
-    """Run this process's kernels in plain Python from now on, for a while: the kernel
-    modules are imported, and every name in a module of ``prefixes`` that holds an
-    ``ff3d`` kernel is rebound to the kernel's Python function (whose own callees are
-    names in its module: rebound too). Returns the function that binds the kernels back
-    (every module then, including those imported meanwhile); a kernel called after that
-    is compiled, or loaded from the cache a compile-ahead filled.
+    """Run this process's kernels in plain Python from now on, for a while: every name
+    in a module of ``prefixes`` that holds an ``ff3d`` kernel is rebound to the kernel's
+    Python function (whose own callees are names in its module: rebound too). Returns
+    the function that binds the kernels back (every module then, including those
+    imported meanwhile); a kernel called after that is compiled, or loaded from the
+    cache a compile-ahead filled. Import every module of :data:`KERNEL_MODULES` first: a
+    module imported later holds compiled kernels.
 
     For a process that must not compile in its own interpreter while a compile runs
     elsewhere (the app's, whose event loop it would starve)."""
-    import importlib
-
     from numba.core.dispatcher import Dispatcher
 
-    for name in KERNEL_MODULES:
-        importlib.import_module(name)
+    missing = [m for m in KERNEL_MODULES if m not in sys.modules]
+    if missing:
+        raise RuntimeError(f"import the kernel modules first: {', '.join(missing)}")
     kernels: dict[int, Any] = {}  # id of a kernel's Python function -> the kernel
 
     def ours(module: str) -> bool:

@@ -11,6 +11,10 @@ from typing import Any
 
 import viser
 
+# every kernel module (these and the planner's) is loaded before use_plain_kernels
+import ff3d._ik_numeric
+import ff3d.coat
+import ff3d.reach  # noqa: F401
 from app.defaults import DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
 from app.plain_planner import PlainPlanner, take_early
 from app.session_store import SessionSaver, SessionStore, restore_session

@@ -163,3 +163,14 @@ def test_a_plan_in_plain_python_is_the_compiled_plan(tmp_path: Path, name: str) 
     fast = [np.nan if x is None else x for _, x in sorted(v.min_clearance_by_class_m.items())]
     np.testing.assert_allclose(plain["clearance"], fast, atol=1e-6)
     assert int(plain["collisions"]) == len(v.collisions)
+
+
+def test_the_kernel_modules_are_every_module_that_defines_a_kernel() -> None:
+    from ff3d._compile import KERNEL_MODULES
+
+    defining = {
+        "ff3d." + str(p.relative_to(ROOT / "ff3d").with_suffix("")).replace("/", ".")
+        for p in (ROOT / "ff3d").rglob("*.py")
+        if "nb.njit" in p.read_text()
+    }
+    assert set(KERNEL_MODULES) == defining
