@@ -7,14 +7,31 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.errors import BodyTooLarge
 
+#: How much of a refused body is read and dropped before the 413 is sent, in multiples
+#: of the limit: closing a connection whose incoming data is unread makes the kernel
+#: reset it, and the client may lose the answer it was sent; a body longer than this
+#: gets the answer and the reset.
+DRAIN_FACTOR = 4
+
 
 class BodySizeLimit:
     """Refuse request bodies over ``max_bytes`` with 413: by ``Content-Length`` before
-    reading, and by counting while reading (chunked bodies, lying headers)."""
+    parsing any of it, and by counting while reading (chunked bodies, lying headers).
+    The rest of a refused body is read and dropped (up to :data:`DRAIN_FACTOR` times
+    the limit) so that the client reads the answer."""
 
     def __init__(self, app: ASGIApp, max_bytes: int):
         self.app = app
         self.max_bytes = max_bytes
+
+    async def _drain(self, receive: Receive, read: int) -> None:
+        more = True
+        while more and read <= DRAIN_FACTOR * self.max_bytes:
+            message = await receive()
+            if message["type"] != "http.request":
+                return
+            read += len(message.get("body", b""))
+            more = message.get("more_body", False)
 
     async def _refuse(self, send: Send, size: str) -> None:
         error = BodyTooLarge(
@@ -47,6 +64,7 @@ class BodySizeLimit:
             return
         declared = self._declared_too_large(scope)
         if declared is not None:
+            await self._drain(receive, 0)
             await self._refuse(send, str(declared))
             return
         chunks, size, more = [], 0, True
@@ -57,6 +75,8 @@ class BodySizeLimit:
             chunk = message.get("body", b"")
             size += len(chunk)
             if size > self.max_bytes:
+                if message.get("more_body", False):
+                    await self._drain(receive, size)
                 await self._refuse(send, f"more than {self.max_bytes}")
                 return
             chunks.append(chunk)
