@@ -98,6 +98,12 @@ def test_a_region_corner_stays_on_the_surface_and_undo_puts_it_back(
     np.testing.assert_allclose(region[1], (0.46, -0.40, 3.0), atol=1e-9)  # on it
     assert region[0] == before[0] and region[2:] == before[2:]
     r = _drawn(h, g + 1)
+    wait_until(  # the plan of the region as dragged (a drag's start is an edit of its own)
+        lambda: (r := h.session.latest).scene.path.coverage.region == region
+        and c.drawn_generation >= r.generation,
+        timeout=120, what="the dragged region's coat drawn",
+    )  # fmt: skip
+    r = h.session.latest
     assert r.traj.coat.statistics["region_area_m2"] > 0.1824  # a wider quadrilateral
     h.session.undo()  # the whole drag is one step
     assert h.session.scene.path.coverage.region == before
