@@ -1,7 +1,8 @@
 """The command line's start-up: ``python benchmarks/bench_startup.py [--quick] [--kernels]``.
 
 ``ff3d plan case1_ceiling``, ``ff3d --help`` and ``ff3d scenes`` timed from outside in
-fresh processes, and the first plan with an empty numba cache (every kernel compiled);
+fresh processes, the first plan with an empty numba cache (in plain Python, every kernel
+compiling in the background) and the app's first start on one;
 ``--kernels`` also times each kernel's compile in one more such plan.
 """
 
