@@ -72,7 +72,8 @@ def _dragging(h: AppHandle, obstacle: str) -> Iterator[tuple[Any, np.ndarray]]:
 
 def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str, Any]:
     """Median time from a gizmo update of ``obstacle`` to its plan drawn, and to its
-    exact verification, over ``n`` moves of 1 cm out and back during one drag."""
+    exact verification shown (:meth:`~app.viewer.app.ViewerApp.wait_verified_shown`),
+    over ``n`` moves of 1 cm out and back during one drag."""
     app = h.app
     drawn: list[float] = []
     verified: list[float] = []
@@ -85,8 +86,7 @@ def measure_drag(h: AppHandle, n: int, obstacle: str = "ventilator") -> dict[str
             gen = h.session.generation
             app.wait_drawn(gen)
             drawn.append((app.drawn_at[gen] - t0) * 1e3)
-            h.session.wait(gen, what="verify")
-            verified.append((time.perf_counter() - t0) * 1e3)
+            verified.append((app.wait_verified_shown(gen) - t0) * 1e3)
     return {
         "drag_to_plan_ms": statistics.median(drawn),
         "drag_to_plan_ms_p90": _percentile(drawn, 90),

@@ -146,6 +146,9 @@ class ViewerApp:
         self.result: PlanResult | None = None
         self.drawn_generation = 0
         self.drawn_at: dict[int, float] = {}  # generation -> perf_counter() when drawn
+        #: generation -> perf_counter() when its exact check was shown (the status line,
+        #: the clearance chart unless a chart update is due within its 4 Hz throttle)
+        self.verified_at: dict[int, float] = {}
         self.unreachable: dict[int, str] = {}
         self._shown_at = 0.0
         self._closed = False
@@ -266,6 +269,12 @@ class ViewerApp:
                 self.drawn_at[result.generation] = time.perf_counter()
                 self._drawn_cond.notify_all()
         self.work.refresh()
+        if what == "verify":  # shown: the charts, the status and the work line
+            with self._lock:
+                self.verified_at[result.generation] = time.perf_counter()
+                for g in [g for g in self.verified_at if g < result.generation - 64]:
+                    del self.verified_at[g]
+                self._drawn_cond.notify_all()
 
     def _draw_plan(self, result: PlanResult) -> None:
         traj = result.traj
@@ -317,6 +326,18 @@ class ViewerApp:
                 self._drawn_cond.wait(left)
             assert self.result is not None
             return self.result
+
+    def wait_verified_shown(self, generation: int, timeout: float = 30.0) -> float:
+        """Block until the exact check of ``generation`` is shown; when it was
+        (``perf_counter()``)."""
+        deadline = time.monotonic() + timeout
+        with self._drawn_cond:
+            while generation not in self.verified_at:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"check of generation {generation} not shown in {timeout} s")
+                self._drawn_cond.wait(left)
+            return self.verified_at[generation]
 
     def close(self) -> None:
         with self._lock:

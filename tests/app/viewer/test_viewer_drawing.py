@@ -226,3 +226,13 @@ def test_warnings_are_whole_name_bodies_and_jump_with_a_highlight(app: AppHandle
     # playing on clears the highlight
     app.app.actions.seek(0.0)
     assert not app.app.drawing.robot.painted() and app.app.view.highlighted is None
+
+
+def test_an_exact_check_is_shown_after_its_plan_and_timed(app: AppHandle) -> None:
+    r = app.session.wait(what="verify")
+    g = r.generation
+    shown = app.app.wait_verified_shown(g, timeout=120)
+    assert shown >= app.app.drawn_at[g]  # the plan first, then its check
+    assert "planned and checked" in app.app.work.line.content
+    with pytest.raises(TimeoutError, match=f"generation {g + 50} not shown"):
+        app.app.wait_verified_shown(g + 50, timeout=0.2)
