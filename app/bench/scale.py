@@ -39,6 +39,21 @@ def long_scene(passes: int) -> Any:
     return dataclasses.replace(base, name=f"case1_x{passes}", path=path)
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident set, MiB: Linux's ``VmHWM``, which belongs to the
+    program since its ``exec`` (``ru_maxrss`` keeps the peak of the process it was
+    forked from: after ``ff3d bench``'s 10⁶-triangle scaling run, 1281 MiB for any
+    child); ``ru_maxrss`` elsewhere."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def measure(passes: int) -> dict[str, Any]:
     """Plan and check the long scene in this process (after a warm-up on case 1 itself,
     so that loading the compiled kernels is not counted): steps, wall and CPU ms of the
@@ -62,7 +77,7 @@ def measure(passes: int) -> dict[str, Any]:
         "verify_ms": (w2 - w1) * 1e3,
         "plan_cpu_ms": (c1 - c0) * 1e3,
         "verify_cpu_ms": (c2 - c1) * 1e3,
-        "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_mb": peak_rss_mb(),
         "completed": traj.completed,
         "collisions": len(v.collisions),
         "min_clearance_m": v.min_clearance_m,
