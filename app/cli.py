@@ -436,12 +436,17 @@ def _choose_kernels() -> None:
         raise CLIError(str(e)) from None
     if mode == "python" and os.environ.get(KERNELS_ENV, "auto").strip().lower() == "auto":
         from app.compile_ahead import compile_in_background
+        from ff3d._compile import cache_folder
 
-        started = compile_in_background()
+        started = cache_folder() is not None and compile_in_background()
         print(
             "note: the planner's kernels are not compiled yet (the first run after an "
             "install); this run uses them in plain Python"
-            + (", and they compile in the background for the next run" if started else ""),
+            + (
+                ", and they compile in the background for the next run"
+                if started
+                else " (numba has no cache folder it can write here: nothing is compiled)"
+            ),
             file=sys.stderr,
         )
 
