@@ -32,6 +32,9 @@ LEAF_SIZE = 2
 MAX_DEPTH = 96
 #: Scratch the query needs: the traversal stack, then the obstacle order.
 STACK_SIZE = 2 * MAX_DEPTH + 8
+#: The most triangles a convex obstacle may have for the min-Cx query to test its
+#: triangles one by one, those facing a focus only, instead of walking its BVH.
+MAX_CULLED_TRIANGLES = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +51,9 @@ class MeshBVH:
         node_box: ``(m, 6)`` node AABBs, ``lo`` then ``hi``.
         node_first: ``(m,)`` first child or first triangle.
         node_count: ``(m,)`` triangles in a leaf, 0 for inner nodes.
+        convex: the mesh is a closed convex solid with outward faces and at most
+            :data:`MAX_CULLED_TRIANGLES` triangles (a box, a wedge): the min-Cx query
+            then tests only the triangles that face a focus (:func:`min_focal_sum_nb`).
     """
 
     triangles: FloatArray
@@ -55,6 +61,7 @@ class MeshBVH:
     node_box: FloatArray
     node_first: NDArray[np.int64]
     node_count: NDArray[np.int64]
+    convex: bool = False
 
     @property
     def n_triangles(self) -> int:
@@ -87,7 +94,28 @@ class MeshBVH:
             node_box=box[:m].copy(),
             node_first=first[:m].copy(),
             node_count=count[:m].copy(),
+            convex=n <= MAX_CULLED_TRIANGLES and closed_convex(v, f),
         )
+
+
+def closed_convex(vertices: FloatArray, faces: NDArray[np.int64]) -> bool:
+    """The faces close a convex solid and wind outwards: every edge is met once in each
+    direction, every vertex is on or behind every face's plane (to 1e-9 of the mesh's
+    size), and the enclosed volume is positive."""
+    f = np.asarray(faces, dtype=np.int64)
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    forward = {(int(a), int(b)) for a, b in edges}
+    if len(forward) != len(edges) or any((b, a) not in forward for a, b in forward):
+        return False
+    tri = vertices[f]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    size = float(np.ptp(vertices, axis=0).max())
+    if size <= 0.0 or np.any(np.linalg.norm(n, axis=1) <= 1e-12 * size * size):
+        return False
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    heights = np.einsum("fk,vk->fv", n, vertices) - np.einsum("fk,fk->f", n, tri[:, 0])[:, None]
+    volume = float(np.einsum("fk,fk->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))) / 6.0
+    return bool(heights.max() <= 1e-9 * size and volume > 0.0)
 
 
 @nb.njit(cache=True)
@@ -356,6 +384,51 @@ def _obstacles_by_bound(
     return n_vis
 
 
+@nb.njit(cache=True)
+def _convex_min(tris, t0, t1, A, B, best, out):  # pragma: no cover - compiled
+    """The min of |p-A| + |p-B| over the triangles ``t0:t1`` of a closed convex solid with
+    outward faces, if below ``best``: ``(value, triangle)`` (the point into ``out``), or
+    ``(inf, -1)``.
+
+    Only the triangles that have a focus strictly in front of their plane are tested.
+    That is exact: |p-A| + |p-B| is convex, so at its minimum p* over the solid (when the
+    segment AB misses it) minus its gradient g = (A-p*)/|A-p*| + (B-p*)/|B-p*| lies in
+    the cone of the outward normals n_i of the faces at p*, g = sum l_i n_i with l_i >= 0;
+    if every such face had both foci on or behind it, each g.n_i would be <= 0, so
+    g.g = sum l_i g.n_i <= 0 and g = 0, which only a point of the segment AB gives. So
+    p* is on a face with a focus in front. When AB meets the solid, it leaves through a
+    face that the outer focus is in front of, where the minimum |AB| is reached. With
+    both foci inside (nothing in front) every triangle is tested.
+    """
+    best_t = -1
+    value = math.inf
+    px = py = pz = math.nan
+    for cull in (True, False):
+        tested = 0
+        for t in range(t0, t1):
+            if cull:
+                v0, v1, v2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                e1x, e1y, e1z = v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]
+                e2x, e2y, e2z = v2[0] - v0[0], v2[1] - v0[1], v2[2] - v0[2]
+                nx = e1y * e2z - e1z * e2y
+                ny = e1z * e2x - e1x * e2z
+                nz = e1x * e2y - e1y * e2x
+                ha = (A[0] - v0[0]) * nx + (A[1] - v0[1]) * ny + (A[2] - v0[2]) * nz
+                hb = (B[0] - v0[0]) * nx + (B[1] - v0[1]) * ny + (B[2] - v0[2]) * nz
+                if ha <= 0.0 and hb <= 0.0:
+                    continue
+            tested += 1
+            val = triangle_min_bounded_nb(tris[t], A, B, best, out)
+            if val < value:
+                value, best_t = val, t
+                px, py, pz = out[0], out[1], out[2]
+                best = min(best, val)
+        if tested:  # else both foci are inside the solid (or on it): every triangle
+            break
+    out[0], out[1], out[2] = px, py, pz
+    return value, best_t
+
+
 @nb.njit(cache=True, inline="always")
 def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # pragma: no cover
     """Exact min over every active obstacle of |p-A| + |p-B| (world foci A, B).
@@ -371,8 +444,9 @@ def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # 
     per array.
     """
     Ts_obs_world, Ts_world_obs, active, root, tri_offset, tris, node_box, node_first, node_count = (
-        obstacles
+        obstacles[:9]
     )
+    convex = obstacles[9]
     n_obs = Ts_obs_world.shape[0]
     pt = np.empty(3)
     best_local = np.zeros(3)
@@ -391,6 +465,15 @@ def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # 
             continue
         la = local[o, 0]
         lb = local[o, 1]
+        if convex[o]:
+            t1 = tri_offset[o + 1] if o + 1 < n_obs else tris.shape[0]
+            val, t = _convex_min(tris, tri_offset[o], t1, la, lb, best, pt)
+            if val < best:
+                best = val
+                best_obs = o
+                best_tri = t
+                best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
+            continue
         # branch and bound down this obstacle's BVH, the nearer child first
         stack[0] = root[o]
         sp = 1
@@ -453,6 +536,7 @@ class ObstacleSet:
     node_box: FloatArray
     node_first: NDArray[np.int64]
     node_count: NDArray[np.int64]
+    convex: NDArray[np.bool_]  # (n,) MeshBVH.convex of each
 
     @staticmethod
     def from_bvhs(
@@ -493,6 +577,7 @@ class ObstacleSet:
             node_box=cat([b.node_box for b in bvhs], (0, 6)),
             node_first=cat(firsts, (0,), np.int64),
             node_count=cat([b.node_count for b in bvhs], (0,), np.int64),
+            convex=np.array([b.convex for b in bvhs], dtype=np.bool_),
         )
 
     def __len__(self) -> int:
@@ -520,7 +605,7 @@ class ObstacleSet:
     def kernel_args(self) -> tuple:
         """The obstacles for the compiled queries (:func:`min_focal_sum_nb`):
         ``(Ts_obs_world, Ts_world_obs, active, root, tri_offset, tris, node_box,
-        node_first, node_count)``."""
+        node_first, node_count, convex)``."""
         return (
             self.Ts_obs_world,
             self.Ts_world_obs,
@@ -531,6 +616,7 @@ class ObstacleSet:
             self.node_box,
             self.node_first,
             self.node_count,
+            self.convex,
         )
 
     def scratch(self) -> NDArray[np.int64]:

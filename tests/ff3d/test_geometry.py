@@ -122,3 +122,43 @@ def test_bad_meshes_are_refused() -> None:
         MeshBVH.build([[0, 0, 0], [1, 0, np.nan], [0, 1, 0]], [[0, 1, 2]])
     with pytest.raises(ValueError, match="face indices"):
         MeshBVH.build([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 3]])
+
+
+def test_a_convex_solid_tests_only_the_faces_before_a_focus_and_gets_the_same_minimum(
+    rng: np.random.Generator,
+) -> None:
+    """Boxes and a wedge (closed, convex, outward: MeshBVH.convex) against brute force
+    over every triangle, with foci outside, inside, one of each, on a face's plane and on
+    a vertex: the culled query's minimum is the whole mesh's."""
+    wedge = trimesh.convex.convex_hull([[0, 0, 0], [0.4, 0, 0], [0, 0.3, 0], [0, 0, 0.2], [0.4, 0, 0.2], [0, 0.3, 0.2]])  # fmt: skip
+    meshes = [trimesh.creation.box(extents=[0.4, 0.3, 0.2]), wedge]
+    assert all(MeshBVH.build(m.vertices, m.faces).convex for m in meshes)
+    assert not MeshBVH.build(meshes[0].vertices, meshes[0].faces[:, ::-1]).convex  # inward
+    assert not MeshBVH.build(meshes[0].vertices, meshes[0].faces[:-2]).convex  # open
+    assert not MeshBVH.build(_meshes()["cylinder"].vertices, _meshes()["cylinder"].faces).convex  # fmt: skip
+    for mesh in meshes:
+        for _ in range(3):
+            T = tf.pose_from_xyz_rpy(rng.uniform(-0.5, 0.5, 3), rng.uniform(-3, 3, 3))
+            bvh = MeshBVH.build(mesh.vertices, mesh.faces)
+            culled = ObstacleSet.from_bvhs(["o"], [bvh], [T])
+            world = culled.world_triangles(0)
+            verts = (T[:3, :3] @ np.asarray(mesh.vertices).T).T + T[:3, 3]
+            centre = verts.mean(axis=0)
+            for _ in range(300):
+                kind = rng.integers(5)
+                A = centre + rng.normal(size=3) * (0.05 if kind == 1 else 0.4)
+                B = A + rng.normal(size=3) * rng.uniform(0.01, 0.6)
+                if kind == 2:  # a focus on a face's plane, or at a vertex
+                    tri = world[rng.integers(len(world))]
+                    A = tri[0] + rng.uniform(-1, 1) * (tri[1] - tri[0]) + rng.uniform(-1, 1) * (tri[2] - tri[0])  # fmt: skip
+                elif kind == 3:
+                    A = verts[rng.integers(len(verts))].copy()
+                elif kind == 4:  # both inside
+                    A = centre + rng.normal(size=3) * 0.01
+                    B = centre + rng.normal(size=3) * 0.01
+                val, point, _ = culled.min_focal_sum(A, B)
+                v, _ = triangles_min_focal_sum(world, A, B)
+                assert val == pytest.approx(float(v.min()), abs=1e-12), (kind, A, B)
+                assert np.linalg.norm(point - A) + np.linalg.norm(point - B) == pytest.approx(
+                    val, abs=1e-12
+                )
