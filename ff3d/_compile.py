@@ -111,14 +111,20 @@ class _SourcesLocator(caching._CacheLocator):
         files = _SOURCES.get(os.path.realpath(py_file))
         if files is None:
             return None
-        bases: list[Any] = list(caching.CacheImpl._locator_classes)
-        for base in bases:
-            if base is cls:
-                continue
-            inner = base.from_function(py_func, py_file)
-            if inner is not None:
-                return cls(inner, files)
-        return None
+        inner = _numba_locator(py_func, py_file)
+        return None if inner is None else cls(inner, files)
+
+
+def _numba_locator(py_func: Any, py_file: str) -> Any:
+    """The first of numba's own cache locators that takes ``py_file`` (None: none)."""
+    classes: list[Any] = list(caching.CacheImpl._locator_classes)
+    for cls in classes:
+        if cls is _SourcesLocator:
+            continue
+        loc = cls.from_function(py_func, py_file)
+        if loc is not None:
+            return loc
+    return None
 
 
 def _package_digest() -> str:
@@ -144,15 +150,8 @@ def cache_folder() -> Path | None:
     def probe() -> None:  # numba's locators want a function of the file
         pass
 
-    step_file = str(Path(__file__).with_name("_step.py"))
-    classes: list[Any] = list(caching.CacheImpl._locator_classes)
-    for cls in classes:
-        if cls is _SourcesLocator:
-            continue
-        loc = cls.from_function(probe, step_file)
-        if loc is not None:
-            return Path(loc.get_cache_path())
-    return None
+    loc = _numba_locator(probe, str(Path(__file__).with_name("_step.py")))
+    return None if loc is None else Path(loc.get_cache_path())
 
 
 def _marker() -> Path | None:

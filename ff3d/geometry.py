@@ -468,11 +468,9 @@ def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # 
         if convex[o]:
             t1 = tri_offset[o + 1] if o + 1 < n_obs else tris.shape[0]
             val, t = _convex_min(tris, tri_offset[o], t1, la, lb, best, pt)
-            if val < best:
-                best = val
-                best_obs = o
-                best_tri = t
-                best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
+            if val < best:  # its triangles facing a focus, one by one: no BVH walk
+                best, best_obs, best_tri = val, o, t
+                best_local[:] = pt
             continue
         # branch and bound down this obstacle's BVH, the nearer child first
         stack[0] = root[o]
