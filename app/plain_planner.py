@@ -47,8 +47,6 @@ class PlainPlanner:
 
     def _child(self) -> subprocess.Popen[bytes]:
         if self._proc is None or self._proc.poll() is not None:
-            if self._closed:
-                raise PlainPlannerError("the plain-Python planner is stopped")
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "app.plain_planner"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -85,24 +83,30 @@ class PlainPlanner:
             raise PlainPlannerError(f"the plain-Python planner stopped: {e}") from None
 
     def call(self, op: str, *args: Any) -> Any:
-        """``op`` (``prepare_plan``, ``plan``, ``verify``) done by the child."""
+        """``op`` (``prepare_plan``, ``plan``, ``verify``) done by the child; in this
+        process once the child is stopped (a request that was on its way when the
+        compile-ahead finished: the kernels here are compiled ones again)."""
         with self._lock:
-            proc = self._child()
-            answer = None
-            if self._ahead is not None:  # the answer to the plan asked for ahead first
-                ahead, self._ahead = self._ahead, None
-                answer = self._receive(proc)
-                if not (op == "prepare_plan" and args[0] is ahead):
-                    answer = None  # another request: that plan is not what is wanted
-            if answer is None:
-                self._send(proc, op, args)
-                answer = self._receive(proc)
+            answer = None if self._closed else self._exchange(op, args)
+        if answer is None:
+            return _answer(op, args)
         if answer[0] == "ok":
             return answer[1]
         _, exc, message, is_input = answer
         if exc is not None:
             raise exc
         raise PlanError(message) if is_input else PlainPlannerError(message)
+
+    def _exchange(self, op: str, args: tuple) -> Any:
+        """The child's answer to ``(op, args)`` (the lock held)."""
+        proc = self._child()
+        if self._ahead is not None:  # the answer to the plan asked for ahead comes first
+            ahead, self._ahead = self._ahead, None
+            answer = self._receive(proc)
+            if op == "prepare_plan" and args[0] is ahead:
+                return answer
+        self._send(proc, op, args)  # (another request: that plan is not what is wanted)
+        return self._receive(proc)
 
     def prepare_plan(self, scene: Any) -> tuple[Any, Any]:
         """:func:`ff3d.planner.prepare` and :func:`~ff3d.planner.plan` of ``scene``."""

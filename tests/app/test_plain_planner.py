@@ -65,6 +65,18 @@ def test_the_users_mistake_comes_back_as_the_same_error(planner: PlainPlanner) -
     assert traj.n_steps > 0
 
 
+def test_a_request_after_the_child_is_stopped_is_answered_here() -> None:
+    """The compile-ahead finished while a plan was on its way: this process answers it
+    (its kernels are compiled again), and no child is started anew."""
+    p = PlainPlanner()
+    p.close()
+    scene = load_scene(scene_file("case2_wall"))
+    prep, traj = p.prepare_plan(scene)
+    assert p._proc is None
+    np.testing.assert_allclose(traj.joints, plan(scene, prepared=prepare(scene)).joints)
+    assert p.verify(traj, prep).collisions == []
+
+
 def test_plain_kernels_are_swapped_in_and_back() -> None:
     robot = ff3d.robot.load_robot(robot_urdf("denso_vs6556"))
     q = np.array([0.1, -0.3, 0.4, 0.2, -0.5, 0.6])
