@@ -33,9 +33,9 @@ from app.compile_ahead import watch_compiles
 
 log = logging.getLogger(__name__)
 
-#: How long compiling the kernels takes on a 2-core machine, s (measured: about 22 s
-#: for the plan and its exact check alone, more while the app serves a page).
-COMPILE_ESTIMATE_S = 30.0
+#: How long compiling the kernels takes on a 2-core machine, s (measured: 47 to 57 s for
+#: everything app.compile_ahead compiles, at its low priority beside a plan).
+COMPILE_ESTIMATE_S = 60.0
 #: The longest the app's planner waits for the child, s (then it plans anyway).
 MAX_WAIT_S = 300.0
 
