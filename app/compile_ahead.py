@@ -1,8 +1,8 @@
 """Compiling the planner's kernels ahead, in a process of its own: ``python -m
 app.compile_ahead`` checks the reach of, plans and checks the default scene and a
 numeric-IK arm's, and reports on their robots (the kernels do not depend on the scene),
-which compiles every kernel into numba's cache (or
-just loads it), then marks them ready (:func:`ff3d._compile.mark_kernels_ready`).
+which compiles every kernel into numba's cache (or just loads it), then marks them
+ready (:func:`ff3d._compile.mark_kernels_ready`).
 
 The app starts it beside itself (:class:`app.viewer.warmup.Warmup`), which reads on its
 stdout when it compiles and when it is done; the command line starts it in the
