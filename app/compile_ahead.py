@@ -117,10 +117,10 @@ def compile_in_background() -> bool:
     return True
 
 
-def _lock_or_none() -> Any:
-    """The background compile's lock in the kernels' cache folder, held, with this
-    process's id written in it (None: another compile holds it, or there is no cache
-    folder to compile into)."""
+def _lock_or_none(wait: bool) -> Any:
+    """The compile's lock in the kernels' cache folder, held, with this process's id
+    written in it; ``wait``: until another compile has let it go (None: another compile
+    holds it and ``not wait``, or there is no cache folder to compile into)."""
     import fcntl
 
     from ff3d._compile import cache_folder
@@ -130,7 +130,7 @@ def _lock_or_none() -> Any:
         return None
     f = (folder / LOCK_NAME).open("a+")
     try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
     except OSError:
         f.close()
         return None
@@ -144,16 +144,16 @@ def main(argv: list[str] | None = None) -> int:
     """The child: plan and check the default scene and a numeric-IK arm's (the kernels
     do not depend on the scene), saying on stdout when it starts compiling and when it
     is done; then mark the kernels ready (:func:`ff3d._compile.mark_kernels_ready`).
-    It runs at a low priority; ``--background``: not at all while another runs."""
+    It runs at a low priority, and one at a time per cache folder: after another one
+    (the app's and the API's of ``ff3d serve``), it loads what that one compiled;
+    ``--background`` does not wait, it ends at once if another runs."""
     from app.defaults import DEFAULT_SCENE
 
     background = "--background" in (sys.argv[1:] if argv is None else argv)
-    lock = None
     os.nice(10)  # the user's own work first (a plan in plain Python meanwhile, a page)
-    if background:
-        lock = _lock_or_none()
-        if lock is None:
-            return 0
+    lock = _lock_or_none(wait=not background)
+    if background and lock is None:
+        return 0
     t0 = time.perf_counter()
     said: list[bool] = []
 

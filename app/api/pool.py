@@ -5,6 +5,13 @@ warms up in its initializer by planning :data:`WARM_UP_SCENE`, so the numba kern
 (cached on disk) and every import are loaded before the server accepts requests. A
 worker that dies is replaced; the plans it took down come back as clear 500 results
 (:func:`result_of`).
+
+On the first start after an install (nothing compiled: :func:`ff3d._compile.
+kernels_ready`) the workers run the kernels in plain Python (:mod:`app.pool_worker`),
+seconds per plan instead of a minute of compiling before the first answer, while
+``python -m app.compile_ahead`` compiles them beside the pool; then the pool is
+replaced by compiled workers (:meth:`PlanPool.recycle`), the plans under way finishing
+in the old one.
 """
 
 from __future__ import annotations
@@ -13,6 +20,8 @@ import logging
 import math
 import multiprocessing
 import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -23,43 +32,10 @@ from typing import Any
 from app.api.errors import PoolFull
 from app.api.planning import ItemResult, plan_item
 from app.api.settings import PlanLimits
+from app.pool_worker import start_worker
 from ff3d.errors import report
-from ff3d.scene import FORMAT
 
 log = logging.getLogger("ff3d.api")
-
-#: A small scene that runs every part of a plan (imports, kernels, the exact check,
-#: JSON): the arm under a ceiling, a duct beside the path, 0.2 m of path (67 steps).
-#: Tests plan it too (one definition).
-WARM_UP_SCENE: dict[str, Any] = {
-    "format": FORMAT,
-    "name": "warm-up",
-    "robot": {"base": {"xyz": [0.0, 0.0, 2.0]}, "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0]},
-    "stream": {"length_m": 0.3},
-    "planner": {"speed_mps": 0.03, "dt_s": 0.1},
-    "obstacles": [
-        {
-            "name": "ceiling",
-            "box": {"size": [3.0, 3.0, 0.2]},
-            "pose": {"xyz": [0.3, 0.0, 3.07]},
-            "work_surface": True,
-        },
-        {
-            "name": "duct",
-            "cylinder": {"radius": 0.12, "length": 3.0},
-            "pose": {"xyz": [0.3, -0.45, 2.8], "rpy": [0.0, 1.5708, 0.0]},
-        },
-    ],
-    "path": {"surface": "ceiling", "waypoints": [[0.25, -0.1, 2.97], [0.25, 0.1, 2.97]]},
-}
-
-
-def _warm_worker() -> None:
-    t0 = time.perf_counter()
-    r = plan_item({"scene": WARM_UP_SCENE}, PlanLimits())
-    if r.status_code != 200:
-        log.warning("worker warm-up plan failed: %s", r.body[:500])
-    log.debug("worker %d warm in %.2f s", os.getpid(), time.perf_counter() - t0)
 
 
 def _ping() -> int:
@@ -78,8 +54,21 @@ class PlanPool:
     behind at most ``workers`` batch items, however many batches run.
     """
 
-    def __init__(self, workers: int, limits: PlanLimits, queue_per_worker: int = 8):
+    def __init__(
+        self,
+        workers: int,
+        limits: PlanLimits,
+        queue_per_worker: int = 8,
+        *,
+        plain: bool | None = None,
+    ):
+        """``plain``: workers in plain Python until a compile beside the pool is done
+        (default: if nothing is compiled yet)."""
+        from ff3d._compile import kernels_ready
+
         self.workers = max(1, int(workers))
+        self.plain = (not kernels_ready()) if plain is None else plain
+        self._compile: subprocess.Popen[bytes] | None = None
         self.limits = limits
         self.max_queue = self.workers * max(1, int(queue_per_worker))
         self._lock = threading.Lock()
@@ -89,11 +78,12 @@ class PlanPool:
         self._plan_s = 0.5  # estimated time per plan in a worker, s (measured: _count)
         self.ready = False
 
-    def _make(self) -> ProcessPoolExecutor:
+    def _make(self, plain: bool | None = None) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
             max_workers=self.workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_warm_worker,
+            initializer=start_worker,
+            initargs=(self.plain if plain is None else plain,),
         )
 
     def _get(self) -> ProcessPoolExecutor:
@@ -103,13 +93,49 @@ class PlanPool:
             return self._executor
 
     def start(self, timeout_s: float = 120.0) -> None:
-        """Start every worker and wait until each has warmed up (blocking)."""
-        ex = self._get()
+        """Start every worker and wait until each has warmed up (blocking); workers in
+        plain Python also start the compile that replaces them."""
+        self.ready = self._warm(self._get(), timeout_s)
+        if self.plain:
+            self._compile = subprocess.Popen(
+                [sys.executable, "-m", "app.compile_ahead"],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            )  # fmt: skip
+            threading.Thread(
+                target=self._when_compiled, name="ff3d-api-compile", daemon=True
+            ).start()
+
+    def _warm(self, ex: ProcessPoolExecutor, timeout_s: float) -> bool:
         seen: set[int] = set()
         deadline = time.monotonic() + timeout_s
         while len(seen) < self.workers and time.monotonic() < deadline:
             seen.update(f.result() for f in [ex.submit(_ping) for _ in range(self.workers)])
-        self.ready = len(seen) >= self.workers
+        return len(seen) >= self.workers
+
+    def _when_compiled(self) -> None:
+        proc = self._compile
+        assert proc is not None
+        code = proc.wait()
+        if code != 0:  # the plain workers go on
+            if self._executor is not None:  # (not the server's stop, which ended it)
+                log.warning("compiling the kernels beside the pool ended with code %d", code)
+            return
+        self.recycle()
+
+    def recycle(self) -> None:
+        """Replace the workers by compiled ones (the kernels are compiled now): once the
+        new workers are warm, new plans go to them; those under way finish in the old."""
+        new = self._make(plain=False)
+        self._warm(new, 300.0)
+        with self._lock:
+            old = self._executor
+            if old is not None:  # (else stopped meanwhile)
+                self._executor, self.plain = new, False
+        if old is None:
+            new.shutdown(wait=True, cancel_futures=True)
+            return
+        old.shutdown(wait=True)
+        log.info("ff3d API: the planning workers run compiled kernels now")
 
     def submit(self, request: Mapping[str, Any]) -> Future[ItemResult]:
         """Plan one request in a worker; the future's result is an :class:`ItemResult`
@@ -194,6 +220,8 @@ class PlanPool:
         with self._lock:
             ex, self._executor = self._executor, None
             self.ready = False
+        if self._compile is not None and self._compile.poll() is None:
+            self._compile.terminate()
         if ex is not None:
             ex.shutdown(wait=True, cancel_futures=True)
 

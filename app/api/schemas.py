@@ -426,6 +426,9 @@ class Health(BaseModel):
     version: str
     workers: int
     pool_ready: bool
+    #: how the workers run the planner's kernels: ``python`` on the first start after an
+    #: install, while they compile beside the pool, then ``compiled``
+    kernels: Literal["compiled", "python"]
     limits: dict[str, int]
 
 

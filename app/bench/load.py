@@ -37,7 +37,7 @@ from typing import Any
 import httpx
 import numpy as np
 
-from app.api.pool import WARM_UP_SCENE
+from app.api.warm_up import WARM_UP_SCENE
 from app.defaults import DEFAULT_HOST
 
 ROOT = Path(__file__).resolve().parents[2]

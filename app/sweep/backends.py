@@ -181,7 +181,7 @@ def warm_up() -> None:
     """A worker's first plan (imports, compiled kernels from numba's cache), before it
     takes a sweep's plans."""
     from app.api.planning import plan_item
-    from app.api.pool import WARM_UP_SCENE
+    from app.api.warm_up import WARM_UP_SCENE
 
     plan_item({"scene": WARM_UP_SCENE, "summary_only": True}, PlanLimits())
 

@@ -16,7 +16,7 @@ import pytest
 import trimesh
 import yaml
 
-from app.api.pool import WARM_UP_SCENE
+from app.api.warm_up import WARM_UP_SCENE
 from app.cli import main
 from ff3d.data import scene_file
 

@@ -35,7 +35,6 @@ from app.api.examples import (
     EXAMPLE_SUMMARY_RESPONSE,
 )
 from app.api.planning import plan_item
-from app.api.pool import WARM_UP_SCENE
 from app.api.schemas import (
     BatchResponse,
     Health,
@@ -47,6 +46,7 @@ from app.api.schemas import (
     SceneList,
 )
 from app.api.settings import ENV_VARS, PlanLimits
+from app.api.warm_up import WARM_UP_SCENE
 from ff3d.data import list_scenes
 from ff3d.errors import InputError, MeshError, PlanError, SceneError
 from ff3d.scene import FORMAT, FORMAT_V1, scene_from_dict
@@ -152,6 +152,7 @@ def test_health_reports_workers_and_limits(client: TestClient) -> None:
     assert r.status_code == 200
     h = Health.model_validate(r.json())
     assert h.status == "ok" and h.workers == 2 and h.pool_ready is True
+    assert h.kernels == "compiled"  # the suite compiled them first
     assert set(h.limits) == set(ENV_VARS)
 
 

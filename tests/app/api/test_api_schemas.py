@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from app.api.pool import WARM_UP_SCENE
 from app.api.schemas import PlanResponse, PlanSummary, PlanSummaryResponse, plan_json
+from app.api.warm_up import WARM_UP_SCENE
 from ff3d.export import plan_to_dict
 from ff3d.planner import plan
 from ff3d.scene import scene_from_dict

@@ -10,8 +10,8 @@ import httpx
 import pytest
 
 from app.api import ApiSettings
-from app.api.pool import WARM_UP_SCENE
 from app.api.schemas import BatchResponse, PlanResponse, PlanSummaryResponse
+from app.api.warm_up import WARM_UP_SCENE
 from app.bench.rest import api_server
 
 SCENE = WARM_UP_SCENE

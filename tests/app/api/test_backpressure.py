@@ -16,8 +16,9 @@ from fastapi.testclient import TestClient
 from app.api import ApiSettings, create_api
 from app.api.errors import PoolFull
 from app.api.planning import ItemResult
-from app.api.pool import WARM_UP_SCENE, PlanPool
+from app.api.pool import PlanPool
 from app.api.settings import PlanLimits
+from app.api.warm_up import WARM_UP_SCENE
 from app.bench.load import LoadConfig, api_process, report, run_load
 
 SLOW = {

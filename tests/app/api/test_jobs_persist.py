@@ -21,8 +21,8 @@ from app.api.job_db import JobDB
 from app.api.jobs import BatchRun
 from app.api.main import JOBS_DB, STOPPED_MESSAGE
 from app.api.planning import ItemResult
-from app.api.pool import WARM_UP_SCENE
 from app.api.schemas import BatchResponse, JobStatus
+from app.api.warm_up import WARM_UP_SCENE
 from app.bench.load import api_process, free_port
 from app.state import StateError, default_state_dir, lock_server_folder
 
