@@ -78,6 +78,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     result["cli_help_wall_s"] = startup["cli_help"]["median_s"]
     result["first_plan_s"] = startup["first_plan"]["wall_s"]
     result["app_first_plan_s"] = startup["app_first_plan"]["verified_s"]
+    result["api_first_plan_s"] = startup["api_first_plan"]["first_plan_s"]
     print("bench: app ...", file=sys.stderr, flush=True)
     app = bench_app(quick)
     result["app"] = app

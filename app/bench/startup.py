@@ -139,6 +139,59 @@ def app_first_plan(scene: str = "case1_ceiling") -> dict[str, Any]:
     return out
 
 
+def api_first_plan(scene: str = "case1_ceiling") -> dict[str, Any]:
+    """The REST API's first start after an install: ``ff3d api`` in a fresh process with
+    an empty numba cache; seconds from its start to ``/health`` answering
+    (``health_s``), to the first ``POST /plan`` of ``scene`` answered, exactly checked
+    (``first_plan_s``, its workers in plain Python), to the workers compiled
+    (``compiled_after_s``), and one plan's time after that (``plan_after_s``)."""
+    import socket
+
+    import httpx
+
+    with (
+        tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache,
+        tempfile.TemporaryDirectory(prefix="ff3d-bench-state-") as state,
+    ):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env.pop("FF3D_KERNELS", None)
+        t0 = time.perf_counter()
+        p = subprocess.Popen(
+            [*FF3D, "api", "--port", str(port), "--state", state], env=env,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir(),
+        )  # fmt: skip
+        out: dict[str, Any] = {}
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=600) as http:
+                while "health_s" not in out:
+                    try:
+                        out["kernels_at_start"] = http.get("/health").json()["kernels"]
+                        out["health_s"] = time.perf_counter() - t0
+                    except httpx.TransportError:
+                        if p.poll() is not None or time.perf_counter() - t0 > 600:
+                            raise RuntimeError("ff3d api did not start") from None
+                        time.sleep(0.05)
+                request = {"scene": scene, "summary_only": True}
+                if http.post("/plan", json=request).status_code != 200:
+                    raise RuntimeError("the first POST /plan failed")
+                out["first_plan_s"] = time.perf_counter() - t0
+                while http.get("/health").json()["kernels"] != "compiled":
+                    if time.perf_counter() - t0 > 900:
+                        raise RuntimeError("the workers were not compiled in 900 s")
+                    time.sleep(0.2)
+                out["compiled_after_s"] = time.perf_counter() - t0
+                t = time.perf_counter()
+                http.post("/plan", json=request)
+                out["plan_after_s"] = time.perf_counter() - t
+        finally:
+            p.terminate()
+            p.wait(timeout=60)
+    return out
+
+
 def _app_first_child(scene: str) -> None:
     """:func:`app_first_plan`'s child: say when the first plan is drawn and checked."""
     from app.plain_planner import start_early
@@ -269,7 +322,9 @@ def bench_startup(quick: bool) -> dict[str, Any]:
     scenes = wall_times(["scenes"], repeats)
     first = first_plan()
     app_first = app_first_plan()
+    api_first = api_first_plan()
     return {
+        "api_first_plan": api_first,
         "app_first_plan": app_first,
         "cli_plan": plan,
         "plan_imports": imports,
@@ -323,10 +378,22 @@ def lines(r: dict[str, Any]) -> list[str]:
             if (a := r.get("app_first_plan"))
             else []
         ),
+        *(
+            [
+                f"  {'REST API, first start, empty cache':30s} /health {p['health_s']:.2f} s,"
+                f" the first POST /plan answered {p['first_plan_s']:.2f} s (workers in plain"
+                f" Python); compiled {p['compiled_after_s']:.0f} s, a plan then"
+                f" {p['plan_after_s'] * 1e3:.0f} ms"
+            ]
+            if (p := r.get("api_first_plan"))
+            else []
+        ),
     ]
 
 
 __all__ = [
+    "api_first_plan",
+    "app_first_plan",
     "bench_startup",
     "bytecode",
     "first_plan",
