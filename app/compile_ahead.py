@@ -24,8 +24,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from ff3d._compile import KERNELS_ENV
-
 log = logging.getLogger(__name__)
 
 
@@ -101,16 +99,23 @@ def _say(**msg: Any) -> None:
     print(json.dumps(msg), flush=True)
 
 
+def start(*, background: bool = False, **popen: Any) -> subprocess.Popen[Any]:
+    """Run the compile-ahead in a child process (``popen``: :class:`subprocess.Popen`'s
+    keywords, its pipes and session); ``background``: it ends at once if another one
+    runs (:func:`main`). The app, the API's pool and the command line start it here."""
+    argv = [sys.executable, "-m", "app.compile_ahead", *(["--background"] if background else [])]
+    return subprocess.Popen(argv, **popen)
+
+
 def compile_in_background() -> bool:
     """Start compiling every kernel into numba's cache in a process of its own that
     outlives this one (the command line's plan meanwhile runs in plain Python); False if
     it could not start. A compile already running elsewhere makes the new one exit."""
     try:
-        subprocess.Popen(
-            [sys.executable, "-m", "app.compile_ahead", "--background"],
+        start(
+            background=True,
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True,  # not killed with the command's terminal or group
-            env={**os.environ, KERNELS_ENV: "compiled"},
         )  # fmt: skip
     except OSError:
         return False

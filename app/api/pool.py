@@ -21,7 +21,6 @@ import math
 import multiprocessing
 import os
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -29,6 +28,7 @@ from concurrent.futures import CancelledError, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from app import compile_ahead
 from app.api.errors import PoolFull
 from app.api.planning import ItemResult, plan_item
 from app.api.settings import PlanLimits
@@ -68,7 +68,7 @@ class PlanPool:
 
         self.workers = max(1, int(workers))
         self.plain = (not kernels_ready()) if plain is None else plain
-        self._compile: subprocess.Popen[bytes] | None = None
+        self._compile: subprocess.Popen[Any] | None = None
         self.limits = limits
         self.max_queue = self.workers * max(1, int(queue_per_worker))
         self._lock = threading.Lock()
@@ -97,10 +97,7 @@ class PlanPool:
         plain Python also start the compile that replaces them."""
         self.ready = self._warm(self._get(), timeout_s)
         if self.plain:
-            self._compile = subprocess.Popen(
-                [sys.executable, "-m", "app.compile_ahead"],
-                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            )  # fmt: skip
+            self._compile = compile_ahead.start(stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
             threading.Thread(
                 target=self._when_compiled, name="ff3d-api-compile", daemon=True
             ).start()

@@ -23,12 +23,12 @@ from __future__ import annotations
 import json
 import logging
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
 from typing import Literal
 
+from app import compile_ahead
 from app.compile_ahead import watch_compiles
 
 log = logging.getLogger(__name__)
@@ -78,10 +78,9 @@ class Warmup:
                 self.seconds = 0.0
                 self._set("done")
                 return
-            cmd = [sys.executable, "-m", "app.compile_ahead"]
             try:
-                self._proc = subprocess.Popen(
-                    cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+                self._proc = compile_ahead.start(
+                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
                 )
             except OSError as e:
                 self.message = f"could not start the compile-ahead process: {e}"
