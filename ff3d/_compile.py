@@ -27,6 +27,7 @@ caller compiles them in the background for the next run. ``FF3D_KERNELS`` overri
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import sys
@@ -127,9 +128,11 @@ def _numba_locator(py_func: Any, py_file: str) -> Any:
     return None
 
 
+@functools.cache
 def _package_digest() -> str:
     """SHA-256 of every source file of the ``ff3d`` package, numba's version, Python's
-    and the CPU numba compiles for (what a compiled kernel depends on)."""
+    and the CPU numba compiles for (what a compiled kernel depends on; once a process:
+    the app and the API ask :func:`kernels_ready` more than once)."""
     import llvmlite.binding as ll
     import numba
 
