@@ -102,3 +102,28 @@ def start() -> Iterator[Callable[..., AppHandle]]:
     yield make
     for h in handles:
         h.stop()
+
+
+@pytest.fixture(scope="session")
+def plan_pool() -> Iterator[Callable[[int], Any]]:
+    """Warm planning pools (by their number of workers, the default limits) that the REST
+    API tests' apps share (``create_api(settings, pool=plan_pool(1))``): each app would
+    otherwise spawn and warm its own workers, a few seconds a time. The fault tests, the
+    compile tests and the apps with other limits or a scan store make their own."""
+    from app.service.pool import PlanPool
+    from app.service.settings import ApiSettings
+
+    pools: dict[int, Any] = {}
+
+    def get(workers: int) -> Any:
+        if workers not in pools:
+            settings = ApiSettings(workers=workers)
+            pools[workers] = PlanPool(workers, settings.plan_limits(), settings.queue_per_worker)
+            pools[workers].start()
+        return pools[workers]
+
+    try:
+        yield get
+    finally:
+        for pool in pools.values():
+            pool.shutdown()

@@ -1,6 +1,6 @@
 """A timed plan of the coverage scene (eight strokes, the spray off in the turn-arounds),
-planned, timed and its timed path checked once for the export tests, as the plan file
-``ff3d plan --timed`` writes."""
+planned, timed and its timed path checked once per run for the time law's and the export's
+tests, as the plan file ``ff3d plan --timed`` writes."""
 
 from __future__ import annotations
 
