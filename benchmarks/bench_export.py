@@ -5,7 +5,9 @@
 - re-timing + export time of the 99,892-step plan (case 1's path forth and back 87
   times, as ``bench_long_plan.py``) for each format: the plan file is timed at speed
   scale 1 and checked once; each export re-times it (speed scale 0.5) and writes the
-  program; target 1 s each;
+  program, three times (the median wall time is the figure, beside the range and the
+  process's CPU time: on a shared machine the wall time is the CPU time and the wait
+  for it); target 1 s each;
 - the air moves of ``coverage_ceiling`` timed by TOPP-RA along the planned path against
   Ruckig's jerk-limited point-to-point motion between the same states (the decision of
   docs/method-decisions.md, "The time law").
@@ -17,6 +19,7 @@ IK µs (the reference figure of every bench) is printed beside the numbers.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import tempfile
 import time
@@ -62,6 +65,10 @@ def cycle_gain(name: str) -> dict[str, Any]:
     }
 
 
+#: Each format's re-timing + export is run this many times (the median is the figure).
+REPEATS = 3
+
+
 def long_plan_exports(passes: int) -> dict[str, Any]:
     """The long plan timed and checked once (timed), then re-timed and exported per format."""
     scene = long_scene(passes)
@@ -74,12 +81,17 @@ def long_plan_exports(passes: int) -> dict[str, Any]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in formats():
-            e0 = time.perf_counter()
-            r = export_plan(doc, name, Path(tmp) / name, speed_scale=0.5)
-            e1 = time.perf_counter()
+            wall, cpu = [], []
+            for rep in range(REPEATS):
+                e0, c0 = time.perf_counter(), time.process_time()
+                r = export_plan(doc, name, Path(tmp) / f"{name}{rep}", speed_scale=0.5)
+                wall.append(time.perf_counter() - e0)
+                cpu.append(time.process_time() - c0)
             size = sum(len(b) for b in r.files.values())
-            rows.append({"format": name, "s": e1 - e0, "targets": r.targets, "bytes": size,
-                         "retimed": r.retimed, "deviation_mm": r.max_deviation_m * 1e3})  # fmt: skip
+            rows.append({"format": name, "s": float(np.median(wall)), "min_s": min(wall),
+                         "max_s": max(wall), "cpu_s": float(np.median(cpu)), "targets": r.targets,
+                         "bytes": size, "retimed": r.retimed,
+                         "deviation_mm": r.max_deviation_m * 1e3})  # fmt: skip
     law0 = time.perf_counter()
     from ff3d.pipeline.timed import time_plan
 
@@ -149,7 +161,8 @@ def air_moves_toppra_vs_ruckig(traj: Trajectory) -> dict[str, Any]:
 
 def lines(quick: bool, all_scenes: bool) -> list[str]:
     k = bench_kinematics(3)
-    ref = f"(IK {k['ik_us_median']:.2f} us/call for reference)"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    ref = f"(IK {k['ik_us_median']:.2f} us/call for reference; load average {load:.1f} on {os.cpu_count()} cores)"  # fmt: skip
     out = [f"from plan to robot {ref}"]
     names = ["coverage_ceiling"] + (
         ["case1_ceiling", "case2_corner", "case3_ventilator", "ur10e_wall", "kuka_kr6r700sixx_wall", "abb_irb4600_wall"]
@@ -176,12 +189,14 @@ def lines(quick: bool, all_scenes: bool) -> list[str]:
     out.append(
         f"  long plan {lp['steps']:,} steps: plan + time + path check {lp['plan_timed_s']:.1f} s"
         f" (check {lp['check_s']:.1f} s on {lp['check_samples']:,} samples); re-timing alone"
-        f" {lp['law_s'] * 1e3:.0f} ms; re-timing + export (target 1 s):"
+        f" {lp['law_s'] * 1e3:.0f} ms; re-timing + export (target 1 s; median of {REPEATS} runs,"
+        " their range, and the CPU time of this process):"
     )  # fmt: skip
     for r in lp["rows"]:
         mark = "ok" if r["s"] <= 1.0 else "OVER"
         out.append(
-            f"    {r['format']:<9} {r['s'] * 1e3:7.0f} ms {mark:<4} {r['targets']:>7,} targets,"
+            f"    {r['format']:<9} {r['s'] * 1e3:7.0f} ms {mark:<4} ({r['min_s'] * 1e3:4.0f}-{r['max_s'] * 1e3:4.0f} ms,"
+            f" CPU {r['cpu_s'] * 1e3:4.0f} ms) {r['targets']:>7,} targets,"
             f" {r['bytes'] / 1e6:6.2f} MB, deviation {r['deviation_mm']:.3f} mm"
         )  # fmt: skip
     return out

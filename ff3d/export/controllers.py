@@ -33,9 +33,20 @@ from ff3d.scene.export_spec import ExportSpec
 from ff3d.scene.robot_ref import resolve_robot
 from ff3d.timing.law import time_path
 from ff3d.timing.path import JointPath
-from ff3d.timing.result import TimedTrajectory, limit_violations
+from ff3d.timing.result import (
+    TimedTrajectory,
+    limit_violations,
+    rows_array,
+    timed_limits,
+    timed_path,
+)
 
 PLAN_FORMAT = "ff3d-plan/1"
+#: A job's file (:data:`ff3d.export.cover_file.COVER_FORMAT`, not imported: that reads
+#: the stations' engine), whose stations each hold a plan.
+COVER_FORMAT = "ff3d-cover/1"
+#: The key a station's plan taken from a job's file carries its station's index under.
+STATION_KEY = "station"
 #: Without a format asked for, the scene's, the profile's, else this one.
 DEFAULT_FORMAT = "ros2"
 
@@ -82,11 +93,18 @@ class ExportResult:
         }
 
 
-def load_plan(plan: dict[str, Any] | str | os.PathLike[str]) -> tuple[dict[str, Any], Path | None]:
+def load_plan(
+    plan: dict[str, Any] | str | os.PathLike[str], *, station: int | None = None
+) -> tuple[dict[str, Any], Path | None]:
     """A plan document and the folder of its file (None for a document given as data).
 
+    A job's file (``ff3d-cover/1``, ``ff3d cover --timed``) holds one plan per station:
+    ``station`` says which (required there unless the job has one station; refused for a
+    plan file).
+
     Raises:
-        ExportError: not a file, not JSON, or not ``ff3d-plan/1``.
+        ExportError: not a file, not JSON, not ``ff3d-plan/1`` or ``ff3d-cover/1``, or no
+        such station.
     """
     folder = None
     if not isinstance(plan, dict):
@@ -100,10 +118,34 @@ def load_plan(plan: dict[str, Any] | str | os.PathLike[str]) -> tuple[dict[str, 
         folder = p.resolve().parent
     else:
         doc = plan
+    got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+    if got == COVER_FORMAT:
+        doc = _station_plan(doc, station)
+    elif station is not None:
+        raise ExportError(f"a station is chosen in a job's file ({COVER_FORMAT!r}), not in a {got!r} file", field="station")  # fmt: skip
     if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise ExportError(f"expected a {PLAN_FORMAT!r} plan, got {got!r}", field="format")
     return doc, folder
+
+
+def _station_plan(doc: dict[str, Any], station: int | None) -> Any:
+    """Station ``station``'s plan in a job's file, the station's index under
+    :data:`STATION_KEY`."""
+    stations = doc.get("stations")
+    if not isinstance(stations, list) or not stations:
+        raise ExportError(f"a {COVER_FORMAT!r} file without stations", field="stations")
+    n = len(stations)
+    if station is None:
+        if n > 1:
+            raise ExportError(f"the job has {n} stations: choose one (station 0..{n - 1})", field="station")  # fmt: skip
+        station = 0
+    if not 0 <= station < n:
+        raise ExportError(f"no station {station}: the job has {n} (0..{n - 1})", field="station")
+    one = stations[station]
+    plan = one.get("plan") if isinstance(one, dict) else None
+    # its station said: one program per set-up, each its own name (Program.program_name)
+    return {**plan, STATION_KEY: station} if isinstance(plan, dict) else plan
 
 
 def plan_robot(doc: dict[str, Any], search: tuple[Path, ...]) -> tuple[Robot, RobotProfile]:
@@ -177,15 +219,14 @@ def plan_timed_trajectory(doc: dict[str, Any], limits: JointLimits) -> tuple[Tim
     for the first time for an untimed plan. Returns it and whether it was (re)timed."""
     timed = doc.get("timed")
     if timed is not None:
-        td = TimedTrajectory.from_dict(timed)
-        if _same_limits(td.limits, limits):
-            return td, False
-        tau, q, spray = td.tau, td.joints, td.spray_on
+        if _same_limits(timed_limits(timed), limits):
+            return TimedTrajectory.from_dict(timed), False
+        tau, q, spray = timed_path(timed)  # only what re-timing needs is read
     else:
         tau = np.asarray(doc["time"], dtype=np.float64)
-        q = np.asarray(doc["joints"], dtype=np.float64)
+        q = rows_array(doc["joints"])
         spray = np.asarray(doc.get("spray_on") or [True] * len(tau), dtype=bool)
-    spot = np.asarray(doc["spot"], dtype=np.float64)
+    spot = rows_array(doc["spot"])
     planned = np.linalg.norm(np.diff(spot, axis=0), axis=1) / np.diff(tau)
     return time_path(JointPath.through(tau, q), spray, limits, planned_speed_mps=planned), True
 
@@ -210,7 +251,8 @@ def build_program(
     dev = 0.0 if fmt.all_samples else deviation_m(robot, T_tool, td.joints, td.time, index)
     ref = doc.get("robot") or {}
     header = [
-        f"ff3d {fmt.name} export of plan {doc.get('scene')!r}",
+        f"ff3d {fmt.name} export of plan {doc.get('scene')!r}"
+        + ("" if doc.get(STATION_KEY) is None else f", station {doc[STATION_KEY]} of the job"),
         f"robot {robot.name} (URDF digest {ref.get('digest')})",
         f"{len(index)} targets of {td.n_steps} timed samples; joint-linear between them within {dev * 1e3:.3f} mm of the verified path",
         f"cycle time {td.duration_s:.2f} s (planned at fixed dt: {td.planned_duration_s:.2f} s), speed scale {td.limits.speed_scale:g}",
@@ -231,6 +273,7 @@ def build_program(
         timed=td,
         header=header,
         max_deviation_m=dev,
+        station=doc.get(STATION_KEY),
     )
 
 
@@ -263,11 +306,13 @@ def export_plan(
     force: bool = False,
     speed_scale: float | None = None,
     robot_search: tuple[str | os.PathLike[str], ...] = (),
+    station: int | None = None,
 ) -> ExportResult:
     """Write a plan as a controller program.
 
     Args:
-        plan: the plan file (ff3d-plan/1) or its document.
+        plan: the plan file (ff3d-plan/1) or its document, or a job's file
+            (ff3d-cover/1, timed) and ``station`` the index of the station to write.
         fmt: a format name of :func:`ff3d.export.writers.formats` (default: the scene's
             ``export.format``, else the robot profile's ``controller``, else ros2).
         out: where to write (see :func:`write_files`); None: only return the bytes.
@@ -281,7 +326,7 @@ def export_plan(
             found or differs, or a setting is one the controller refuses.
     """
     t0 = _time.perf_counter()
-    doc, folder = load_plan(plan)
+    doc, folder = load_plan(plan, station=station)
     search = tuple(Path(f) for f in ((folder,) if folder else ()) + tuple(robot_search))
     robot, profile = plan_robot(doc, search)
     spec = export_spec(doc)

@@ -17,9 +17,12 @@ APPROACH_PERCENT = 10
 OUTPUTS = (1, 4096)
 
 
-def _e6axis(q_deg: list[float]) -> str:
-    axes = ",".join(f"A{i + 1} {x:.4f}" for i, x in enumerate(q_deg))
-    return "{" + axes + ",E1 0.0,E2 0.0,E3 0.0,E4 0.0,E5 0.0,E6 0.0}"
+#: One target of the .dat file: its index, then A1..A6 in degrees (the external axes 0).
+_DECL = (
+    "  DECL E6AXIS XP{}={{"
+    + ",".join(f"A{i} {{:.4f}}" for i in range(1, 7))
+    + ",E1 0.0,E2 0.0,E3 0.0,E4 0.0,E5 0.0,E6 0.0}}"
+)
 
 
 def render(p: Program) -> dict[str, bytes]:
@@ -52,7 +55,7 @@ def render(p: Program) -> dict[str, bytes]:
     src += ["END", ""]
     q = p.q_deg.tolist()  # plain floats format fastest
     dat = ["&ACCESS RVP", "&REL 1", f"DEFDAT {name}"]
-    dat += [f"  DECL E6AXIS XP{k + 1}={_e6axis(q[k])}" for k in range(p.n_targets)]
+    dat += [_DECL.format(k, *qk) for k, qk in enumerate(q, start=1)]  # one format a target
     dat += ["ENDDAT", ""]
     return {f"{name}.src": "\n".join(src).encode(), f"{name}.dat": "\n".join(dat).encode()}
 

@@ -70,6 +70,8 @@ SUMMARY_KEYS = (
     "stream_length_min_m",
     "stream_length_max_m",
     "joint_limit_steps",
+    "remedies",
+    "warnings",
 )
 
 PathOrBuffer = str | os.PathLike[str] | IO[bytes]
@@ -81,6 +83,10 @@ def json_safe(value: Any) -> Any:
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, np.ndarray):
+        if value.ndim and value.dtype.kind in "biu":
+            return value.tolist()  # Python ints and bools already
+        if value.ndim and value.dtype.kind == "f" and np.isfinite(value).all():
+            return value.tolist()  # Python floats, every one finite: nothing to replace
         return json_safe(value.tolist())
     if isinstance(value, np.bool_):
         return bool(value)

@@ -36,6 +36,8 @@ class Program:
         header: comment lines every program starts with. forced: why the plan failed its
             checks when exported with ``force`` (empty: it passed).
         max_deviation_m: joint-linear between targets against the verified path (FK).
+        station: the station's index where the plan is one station's of a job (its
+            default name then ends ``_s<K>``), else None.
     """
 
     name: str | None
@@ -52,6 +54,7 @@ class Program:
     header: list[str] = field(default_factory=list)
     forced: list[str] = field(default_factory=list)
     max_deviation_m: float = 0.0
+    station: int | None = None
 
     @property
     def n_targets(self) -> int:
@@ -106,7 +109,9 @@ class Program:
 
     def program_name(self, fmt: str, *, max_len: int, pattern: str = r"[A-Za-z][A-Za-z0-9_]*", upper: bool = False) -> str:  # fmt: skip
         """The program's name for a format: the scene's ``export.program`` checked
-        (ExportError naming ``export.program``), or ``ff3d_<scene>`` made valid."""
+        (ExportError naming ``export.program``), or ``ff3d_<scene>`` made valid (a job's
+        station's: ``ff3d_<scene>_s<K>``, the scene's name cut to leave the station's
+        number, so that the stations' programs on one controller never share a name)."""
         if self.name is not None:
             name = self.name.upper() if upper else self.name
             if len(name) > max_len or not re.fullmatch(pattern, name):
@@ -116,7 +121,8 @@ class Program:
                     field="export.program",
                 )
             return name
-        base = re.sub(r"[^A-Za-z0-9_]", "_", f"ff3d_{self.scene}")[:max_len]
+        suffix = "" if self.station is None else f"_s{self.station}"
+        base = re.sub(r"[^A-Za-z0-9_]", "_", f"ff3d_{self.scene}")[: max_len - len(suffix)] + suffix
         return base.upper() if upper else base
 
     def check_output(self, fmt: str, lo: int, hi: int) -> int:

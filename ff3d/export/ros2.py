@@ -8,14 +8,16 @@ place for them). Joint values are the URDF's (ROS's own convention), in rad.
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ff3d.errors import ExportError
+from ff3d.export.numtext import integer_field, rows_text, vector_field
 from ff3d.export.program import Program
 from ff3d.export.registry import Format, register
+from ff3d.geometry.transforms import FloatArray
 
 
 def duration(t: float) -> tuple[int, int]:
@@ -27,42 +29,49 @@ def duration(t: float) -> tuple[int, int]:
     return int(sec), ns
 
 
-def goal_yaml(p: Program) -> str:
-    """The goal's YAML text."""
+def durations(t: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:func:`duration` of every time of ``t`` (S,) s >= 0 at once: ``sec`` (S,),
+    ``nanosec`` (S,) (both rounded half to even, as Python's ``round``)."""
+    t = np.asarray(t, dtype=np.float64)
+    sec = np.floor(t)
+    ns = np.rint((t - sec) * 1e9).astype(np.int64)
+    carry = ns >= 1_000_000_000
+    return sec.astype(np.int64) + carry, ns - carry * 1_000_000_000
+
+
+def goal_yaml(p: Program) -> bytes:
+    """The goal's YAML text: every number to 1e-9 (rad, rad/s, rad/s²), positionally
+    (:mod:`ff3d.export.numtext`: 1.8 million numbers in a fraction of a second)."""
     td = p.timed
-    stamps = [duration(t) for t in td.time]
-    if any(b <= a for a, b in itertools.pairwise(stamps)):
+    sec, ns = durations(td.time)
+    if np.any(np.diff(sec * 1_000_000_000 + ns) <= 0):
         raise ExportError("two timed samples share a nanosecond: the trajectory cannot be a ROS goal")  # fmt: skip
-    lines = [f"# {c}" for c in p.comment_lines()]
-    lines += [f"# send it: ros2 action send_goal {p.spec.ros_action} control_msgs/action/FollowJointTrajectory \"$(cat FILE)\""]  # fmt: skip
-    lines += ["trajectory:", "  joint_names: [" + ", ".join(p.joint_names) + "]", "  points:"]
-    n = td.joints.shape[1]
+    head = [f"# {c}" for c in p.comment_lines()]
+    head += [f"# send it: ros2 action send_goal {p.spec.ros_action} control_msgs/action/FollowJointTrajectory \"$(cat FILE)\""]  # fmt: skip
+    head += ["trajectory:", "  joint_names: [" + ", ".join(p.joint_names) + "]", "  points:", ""]
     vel = td.velocities.copy()
     vel[-1] = 0.0  # at rest (the law's is already 0 to rounding)
-    table = np.hstack([td.joints, vel, td.accelerations])
-    table[np.abs(table) < 1e-12] = 0.0  # rounding's noise written as 0
-    vec = "[" + ", ".join(["%.9g"] * n) + "]"
-    point = (
-        f"  - positions: {vec}\n    velocities: {vec}\n    accelerations: {vec}\n"
-        "    time_from_start: {sec: %d, nanosec: %d}"
-    )
-    lines += [point % (*row, *st) for row, st in zip(table.tolist(), stamps)]
-    lines += ["path_tolerance: []", "goal_tolerance: []", "goal_time_tolerance: {sec: 0, nanosec: 500000000}", ""]  # fmt: skip
-    return "\n".join(lines)
+    return rows_text(
+        [
+            "  - positions: [", vector_field(td.joints),
+            "\n    velocities: [", vector_field(vel),
+            "\n    accelerations: [", vector_field(td.accelerations),
+            "\n    time_from_start: {sec: ", integer_field(sec, ", nanosec: "), integer_field(ns, "}\n"),
+        ],
+        td.n_steps,
+        head="\n".join(head).encode(),
+        tail=b"path_tolerance: []\ngoal_tolerance: []\ngoal_time_tolerance: {sec: 0, nanosec: 500000000}\n",
+    )  # fmt: skip
 
 
 def spray_events(p: Program) -> list[tuple[float, bool]]:
     """``(time s, on)`` at every switch of the spray on the timed samples (the spray is
     on from sample k to k+1 when ``spray_on[k]``; off at the end)."""
     t = p.timed.time
-    s = p.timed.spray_on[:-1] if p.timed.n_steps > 1 else p.timed.spray_on
-    out = []
-    prev = False
-    for k, on in enumerate(s):
-        if bool(on) != prev:
-            out.append((float(t[k]), bool(on)))
-            prev = bool(on)
-    if prev:
+    s = np.asarray(p.timed.spray_on[:-1] if p.timed.n_steps > 1 else p.timed.spray_on, dtype=bool)
+    switches = np.flatnonzero(np.diff(np.concatenate([[False], s])))
+    out = [(float(t[k]), bool(s[k])) for k in switches]
+    if len(s) and s[-1]:
         out.append((float(t[-1]), False))
     return out
 
@@ -83,7 +92,7 @@ def spray_yaml(p: Program) -> str:
 
 def render(p: Program) -> dict[str, bytes]:
     name = p.program_name("ROS 2", max_len=200)
-    return {f"{name}.yaml": goal_yaml(p).encode(), f"{name}.spray.yaml": spray_yaml(p).encode()}
+    return {f"{name}.yaml": goal_yaml(p), f"{name}.spray.yaml": spray_yaml(p).encode()}
 
 
 FORMAT = register(
@@ -97,4 +106,4 @@ FORMAT = register(
     )
 )
 
-__all__ = ["FORMAT", "duration", "goal_yaml", "render", "spray_events", "spray_yaml"]
+__all__ = ["FORMAT", "duration", "durations", "goal_yaml", "render", "spray_events", "spray_yaml"]

@@ -81,11 +81,20 @@ def _summary_rows(s: Mapping[str, Any]) -> list[tuple[str, str]]:
     ):
         v = s.get(key)
         rows.append((label, "-" if v is None else str(len(v))))
+    rem = s.get("remedies")
+    if rem:
+        chosen = rem.get("chosen") or ("none needed" if not rem.get("needed") else "none safe")
+        rows.append(("remedy", str(chosen)))
     return rows
 
 
 def _detail_lines(s: Mapping[str, Any]) -> list[str]:
     out = []
+    for a in (s.get("remedies") or {}).get("tried") or []:
+        out.append(
+            f"  remedy tried: {a['remedy']} {a.get('changes') or ''}: {a['steps']} steps, "
+            f"{a['colliding_steps']} colliding, min clearance {_fmt(a.get('min_clearance_m'), 'm')}"
+        )
     for f in s.get("ik_failures") or []:
         out.append(f"  IK failure: {f.get('message', f)}")
     for c in s.get("collisions") or []:
@@ -222,4 +231,54 @@ def coat_rows(coat: Mapping[str, Any]) -> list[tuple[str, str]]:
     return rows
 
 
-__all__ = ["coat_rows", "modes_table", "summary_table"]
+def timed_table(timed: Mapping[str, Any]) -> str:
+    """A timed plan's ``timed`` block (docs/plan-format.md) as a text table: the cycle
+    time against the planned one, the limits, the stretches of stroke the law slowed
+    (each listed below) and the exact check of the path between the samples."""
+    planned, cycle = timed.get("planned_duration_s"), timed.get("duration_s")
+    gain = 1.0 - cycle / planned if isinstance(planned, float) and planned > 0 and isinstance(cycle, float) else None  # fmt: skip
+    lim = timed.get("limits") or {}
+    spans = timed.get("limited_spans") or []
+    check = timed.get("verification")
+    rows = [
+        ("cycle time (time law)", _fmt(cycle, "s")),
+        ("cycle time (fixed dt)", _fmt(planned, "s")),
+        ("time law gain", "-" if gain is None else f"{100 * gain:.1f} %"),
+        ("speed scale", f"{lim['speed_scale']:g}" if "speed_scale" in lim else "-"),
+        ("limited spans", str(len(spans))),
+        ("time law time", _fmt(timed.get("compute_time_s"), "s")),
+    ]
+    if check is None:
+        rows.append(("between samples", "not checked"))
+    else:
+        rows += [
+            ("between samples", "ok" if check.get("ok") else "FAILED"),
+            ("  configurations checked", _fmt(check.get("samples"))),
+            ("  largest motion between", _fmt(check.get("motion_m"), "m")),
+            ("  min clearance", _fmt(check.get("min_clearance_m"), "m")),
+            ("  clearance lower bound", _fmt(check.get("clearance_lower_bound_m"), "m")),
+            ("  collisions", str(len(check.get("collisions") or []))),
+            ("  joint limit violations", str(len(check.get("joint_limit_violations") or []))),
+        ]
+    w0, w1 = max(len(r[0]) for r in rows), max(len(r[1]) for r in rows)
+    lines = [f"{label:<{w0}}  {value:>{w1}}" for label, value in rows]
+    rule = "-" * (w0 + 2 + w1)
+    details = [f"  acceleration limits: {lim.get('acceleration_source') or '-'}"]
+    details += [
+        f"  slower: stroke {sp.get('stroke')}, {_time(sp.get('start_s'))} to {_time(sp.get('end_s'))},"
+        f" {_fmt(sp.get('mean_speed_mps'), 'm/s')} (min {_fmt(sp.get('min_speed_mps'), 'm/s')}) of"
+        f" {_fmt(sp.get('planned_speed_mps'), 'm/s')}: {sp.get('cause')}"
+        for sp in spans
+    ]  # fmt: skip
+    for c in (check or {}).get("collisions") or []:
+        details.append(
+            f"  collision between samples: {c.get('body')} with {c.get('obstacle')}, planned"
+            f" time {_time(c.get('first_tau_s'))} to {_time(c.get('last_tau_s'))},"
+            f" {_fmt(c.get('min_distance_m'), 'm')}"
+        )
+    for v in (check or {}).get("joint_limit_violations") or []:
+        details.append(f"  joint limit between samples: {v.get('joint')}, planned time {_time(v.get('first_tau_s'))}")  # fmt: skip
+    return "\n".join([rule, *lines, rule, *details])
+
+
+__all__ = ["coat_rows", "modes_table", "summary_table", "timed_table"]

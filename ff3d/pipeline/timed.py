@@ -83,24 +83,44 @@ def plan_timed(
     prepared: PreparedPlan | None = None,
     speed_scale: float | None = None,
     max_motion_m: float = MAX_MOTION_M,
+    remedies: bool = False,
 ) -> Trajectory:
     """Plan (and check) the scene, time the plan and check its timed path exactly.
+
+    ``remedies``: where the exact check finds a collision, try the remedies first
+    (:func:`ff3d.pipeline.remedies.plan_with_remedies`); the plan timed is the one taken
+    (its ``scene`` the changed one), and its ``extra["remedies"]`` says what was tried.
 
     Returns:
         The trajectory, verified, with ``extra["timed"]`` its :class:`TimedPlan` (the
         plan file's ``timed`` block).
     """
     prep = prepared if prepared is not None and prepared.scene is scene else prepare(scene)
-    traj = plan(scene, prepared=prep, verify=True)
+    traj = plan(scene, prepared=prep, verify=True, remedies=remedies)
+    if traj.scene is not scene:  # a remedy's plan: its own scene prepared for the check
+        prep = prepare(traj.scene)
+    attach_timed(traj, prep, speed_scale=speed_scale, max_motion_m=max_motion_m)
+    return traj
+
+
+def attach_timed(
+    traj: Trajectory,
+    prep: PreparedPlan,
+    *,
+    speed_scale: float | None = None,
+    max_motion_m: float = MAX_MOTION_M,
+) -> None:
+    """Time a planned trajectory and check its timed path exactly against what it was
+    planned from (``prep``), into ``traj.extra["timed"]`` (nothing for a single step)."""
     if traj.n_steps > 1:
         timed = time_plan(traj, speed_scale=speed_scale)
         traj.extra[TIMED_KEY] = TimedPlan(timed, check_timed_path(traj, prep, max_motion_m=max_motion_m))  # fmt: skip
-    return traj
 
 
 __all__ = [
     "TIMED_KEY",
     "TimedPlan",
+    "attach_timed",
     "check_timed_path",
     "plan_timed",
     "scene_limits",

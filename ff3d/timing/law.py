@@ -247,23 +247,7 @@ def time_path(
         raise TimingError(f"spray_on: expected {T} booleans, got {spray.shape}")
     cap = np.where(stroke_samples(spray), limits.speed_scale, math.inf)
     pb = _Problem(path, path(tau, 1), path(tau, 2), cap, limits)
-    tight = np.full(T, float(margin))
-    for _ in range(MAX_ROUNDS):
-        x, u = _solve(pb, tight)
-        t = _times(tau, x)
-        bad = limit_violations(t, path.joints, limits)
-        if not bad:
-            break
-        for v in bad:  # tighten around each sample involved, by how far it is over
-            k = v["step"]
-            lo, hi = max(0, k - 2), min(T, k + 3)
-            tight[lo:hi] = np.minimum(tight[lo:hi], tight[lo:hi] * 0.98 * v["limit"] / v["value"])
-    else:
-        v = bad[0]
-        raise TimingError(
-            f"the time law could not keep {v['joint']}'s {v['kind']} limit at sample "
-            f"{v['step']} ({v['value']:.4g} > {v['limit']:.4g})"
-        )
+    x, u, t = _solve_within_limits(pb, path, limits, margin)
     sd = np.sqrt(np.maximum(x, 0.0))
     u_at = np.append(u, u[-1:])  # each sample's: the interval from it (the last: before it)
     timed = TimedTrajectory(
@@ -279,6 +263,35 @@ def time_path(
     timed.limited_spans = limited_spans(timed, pb, planned_speed_mps)
     timed.compute_time_s = _time.perf_counter() - t0
     return timed
+
+
+def _solve_within_limits(
+    pb: _Problem, path: JointPath, limits: JointLimits, margin: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The speed profile ``x`` (squared path speeds), its path accelerations ``u`` and
+    the times ``t``, solved again with the limits tightened around every sample the
+    exact recomputation finds over a limit (at most :data:`MAX_ROUNDS` times).
+
+    Raises:
+        TimingError: a limit still exceeded after the last round.
+    """
+    tau, T = path.tau, path.n_steps
+    tight = np.full(T, float(margin))
+    for _ in range(MAX_ROUNDS):
+        x, u = _solve(pb, tight)
+        t = _times(tau, x)
+        bad = limit_violations(t, path.joints, limits)
+        if not bad:
+            return x, u, t
+        for v in bad:  # tighten around each sample involved, by how far it is over
+            k = v["step"]
+            lo, hi = max(0, k - 2), min(T, k + 3)
+            tight[lo:hi] = np.minimum(tight[lo:hi], tight[lo:hi] * 0.98 * v["limit"] / v["value"])
+    v = bad[0]
+    raise TimingError(
+        f"the time law could not keep {v['joint']}'s {v['kind']} limit at sample "
+        f"{v['step']} ({v['value']:.4g} > {v['limit']:.4g})"
+    )
 
 
 def limited_spans(

@@ -5,6 +5,7 @@ of a timed trajectory against its limits by finite differences (:func:`limit_vio
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -106,21 +107,10 @@ class TimedTrajectory:
         if not isinstance(d, dict):
             raise TimingError(f"{where}: expected an object")
         try:
-            q = np.asarray(d["joints"], dtype=np.float64)
+            q = rows_array(d["joints"])
             T = len(q)
-            arrays = {
-                k: np.asarray(d[k], dtype=np.float64)
-                for k in ("time", "tau", "velocities", "accelerations")
-            }
-            lim = d["limits"]
-            jerk = lim.get("jerk_rad_s3")
-            limits = JointLimits(
-                velocity=np.asarray(lim["velocity_rad_s"], dtype=np.float64),
-                acceleration=np.asarray(lim["acceleration_rad_s2"], dtype=np.float64),
-                jerk=None if jerk is None else np.asarray(jerk, dtype=np.float64),
-                speed_scale=float(lim["speed_scale"]),
-                acceleration_source=str(lim.get("acceleration_source", "")),
-            )
+            arrays = {k: rows_array(d[k]) for k in ("time", "tau", "velocities", "accelerations")}
+            limits = timed_limits(d, where)
             spans = [LimitedSpan(**s) for s in d.get("limited_spans", [])]
             spray = np.asarray(d["spray_on"], dtype=bool)
         except (KeyError, TypeError, ValueError) as e:
@@ -138,6 +128,49 @@ class TimedTrajectory:
             limited_spans=spans, planned_duration_s=float(d.get("planned_duration_s", 0.0)),
             compute_time_s=float(d.get("compute_time_s", 0.0)),
         )  # fmt: skip
+
+
+def timed_limits(d: Any, where: str = "timed") -> JointLimits:
+    """The limits a ``timed`` block kept (``d["limits"]``; TimingError naming it)."""
+    try:
+        lim = d["limits"]
+        jerk = lim.get("jerk_rad_s3")
+        return JointLimits(
+            velocity=np.asarray(lim["velocity_rad_s"], dtype=np.float64),
+            acceleration=np.asarray(lim["acceleration_rad_s2"], dtype=np.float64),
+            jerk=None if jerk is None else np.asarray(jerk, dtype=np.float64),
+            speed_scale=float(lim["speed_scale"]),
+            acceleration_source=str(lim.get("acceleration_source", "")),
+        )
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise TimingError(f"{where}.limits: not the limits of a time law ({type(e).__name__}: {e})") from None  # fmt: skip
+
+
+def timed_path(d: Any, where: str = "timed") -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """A ``timed`` block's path alone, what re-timing it needs: ``tau`` (T,) s, ``joints``
+    (T, n) rad, ``spray_on`` (T,) (TimingError naming a bad key)."""
+    try:
+        q = rows_array(d["joints"])
+        tau = rows_array(d["tau"])
+        spray = np.asarray(d["spray_on"], dtype=bool)
+    except (KeyError, TypeError, ValueError) as e:
+        raise TimingError(f"{where}: not a timed trajectory ({type(e).__name__}: {e})") from None
+    for k, a in (("tau", tau), ("spray_on", spray)):
+        if a.shape != (len(q),):
+            raise TimingError(f"{where}.{k}: expected shape {(len(q),)}, got {a.shape}")
+    return tau, q, spray
+
+
+def rows_array(value: Any) -> FloatArray:
+    """A float64 array of a JSON list (of numbers, or of rows of numbers of one length):
+    a list of rows is read a number at a time (twice as fast as ``np.asarray`` on the
+    99,892 rows of a long plan); anything else as ``np.asarray`` reads it."""
+    if isinstance(value, list) and value and isinstance(value[0], list):
+        n = len(value[0])
+        if all(isinstance(r, list) and len(r) == n for r in value):
+            flat = itertools.chain.from_iterable(value)
+            return np.fromiter(flat, dtype=np.float64, count=n * len(value)).reshape(-1, n)
+    return np.asarray(value, dtype=np.float64)
 
 
 def finite_differences(time: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -176,4 +209,7 @@ __all__ = [
     "TimedTrajectory",
     "finite_differences",
     "limit_violations",
+    "rows_array",
+    "timed_limits",
+    "timed_path",
 ]

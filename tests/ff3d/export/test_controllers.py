@@ -19,7 +19,8 @@ import yaml
 
 from ff3d.data import robot_urdf
 from ff3d.errors import ExportError
-from ff3d.export.controllers import export_plan
+from ff3d.export.controllers import COVER_FORMAT, export_plan
+from ff3d.export.cover_file import COVER_FORMAT as WRITTEN_COVER_FORMAT
 from ff3d.export.writers import formats
 from ff3d.kinematics.profile import RobotProfile, parse_profile
 from ff3d.kinematics.robot import Robot, load_robot
@@ -237,6 +238,10 @@ def test_csv_is_the_timed_trajectory(coverage_plan_file: Path, timed: TimedTraje
     np.testing.assert_array_equal(table[:, -1].astype(bool), timed.spray_on)
 
 
+def test_the_job_format_read_is_the_one_written() -> None:
+    assert COVER_FORMAT == WRITTEN_COVER_FORMAT
+
+
 def test_registry_names_every_format() -> None:
     table = formats()
     assert set(table) == {"rapid", "krl", "urscript", "fanuc", "pac", "ros2", "rosbag2", "csv"}
@@ -304,6 +309,20 @@ def test_an_untimed_plan_is_refused(coverage_doc: dict[str, Any]) -> None:
         export_plan(doc, "ros2")
     r = export_plan(doc, "ros2", force=True)
     assert r.retimed and r.forced  # timed now, exported with the warning
+
+
+def test_a_jobs_station_is_exported_and_a_plan_has_none(coverage_doc: dict[str, Any]) -> None:
+    job = {"format": COVER_FORMAT, "stations": [{"index": 0, "plan": _doc(coverage_doc)},
+                                                {"index": 1, "plan": _doc(coverage_doc)}]}  # fmt: skip
+    job["stations"][1]["plan"]["export"]["speed_scale"] = 0.5
+    one, two = (export_plan(job, "ros2", station=k) for k in (0, 1))
+    assert two.duration_s > 1.5 * one.duration_s  # station 1's own plan, at half speed
+    with pytest.raises(ExportError, match=r"the job has 2 stations: choose one \(station 0..1\)"):
+        export_plan(job, "ros2")
+    with pytest.raises(ExportError, match=r"no station 5: the job has 2"):
+        export_plan(job, "ros2", station=5)
+    with pytest.raises(ExportError, match="a station is chosen in a job's file"):
+        export_plan(_doc(coverage_doc), "ros2", station=0)
 
 
 @pytest.mark.slow

@@ -108,28 +108,36 @@ def traj_off(case1: Scene) -> Trajectory:
 
 
 class FakeVerification:
-    """What the export reads of ``ff3d.planning.trajectory.Verification``: ``clearance`` (T,) and
-    ``summary()``, so the verified branch of the export is tested without the verifier."""
+    """What the export reads of ``ff3d.planning.trajectory.Verification``: ``clearance`` (T,),
+    ``summary()`` and what the summary's warnings name (the collisions, the colliding
+    steps, the violations), so the verified branch of the export is tested without the
+    verifier."""
 
     def __init__(self, clearance: np.ndarray):
         self.clearance = clearance
+        self.n_steps = len(clearance)
+        self.colliding = np.zeros(self.n_steps, dtype=bool)
+        self.colliding[3:6] = True
+        self.collisions = [
+            {
+                "body": "link3",
+                "obstacle": "wall",
+                "first_step": 3,
+                "last_step": 5,
+                "first_time_s": 0.3,
+                "last_time_s": 0.5,
+                "min_distance_m": 0.0,
+            }
+        ]
+        self.joint_limit_violations: list[dict[str, Any]] = []
+        self.joint_speed_violations: list[dict[str, Any]] = []
 
     def summary(self) -> dict[str, Any]:
         return {
             "min_clearance_m": float(np.min(self.clearance)),
-            "collisions": [
-                {
-                    "body": "link3",
-                    "obstacle": "wall",
-                    "first_step": 3,
-                    "last_step": 5,
-                    "first_time_s": 0.3,
-                    "last_time_s": 0.5,
-                    "min_distance_m": 0.0,
-                }
-            ],
-            "joint_limit_violations": [],
-            "joint_speed_violations": [],
+            "collisions": self.collisions,
+            "joint_limit_violations": self.joint_limit_violations,
+            "joint_speed_violations": self.joint_speed_violations,
             "verify_time_s": 0.25,
         }
 
@@ -154,8 +162,9 @@ def test_plan_keys_follow_the_documented_contract() -> None:
     text = PLAN_FORMAT_DOC.read_text()
     table = re.findall(r"^\| `([a-z_]+)` \|", text, flags=re.M)
     coverage = ("spray_on", "spot_speed_mps", "coat")  # a coverage plan's, after summary
-    assert tuple(table) == PLAN_KEYS + coverage
-    assert "ends in three more keys: `robot`" in text  # a timed plan's (its own sections)
+    timed = ("robot", "export", "timed")  # a timed plan's, last (their own sections below)
+    assert tuple(table) == PLAN_KEYS + coverage + timed
+    assert "ends in the last\nthree keys: `robot`" in text
     m = re.search(r"`summary` keys \(.*?\):\s*`([^`]+)`", text, flags=re.S)
     assert m is not None
     flat = re.sub(r"\{[^}]*\}|\[[^\]]*\]", "", m.group(1))  # drop the nested keys
