@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from ff3d.errors import CloudError
+from ff3d.errors import CloudError, CloudScaleError, CloudTooLarge
 from ff3d.geometry.cloud import cloud_margin
 from ff3d.geometry.transforms import FloatArray
 from ff3d.scene.scans.chunk import Chunk
@@ -184,6 +184,7 @@ def read_cloud(
     scale: float = 1.0,
     crop: tuple[FloatArray, FloatArray] | None = None,
     voxel_m: float | None = None,
+    max_points: int | None = None,
 ) -> tuple[FloatArray, NDArray[np.uint8] | None, int, int]:
     """A scan file's points scaled to metres, cropped to ``crop`` (``(min, max)`` in that
     frame) and voxel-thinned (one point, the centroid, per cube of ``voxel_m``), chunk by
@@ -192,6 +193,8 @@ def read_cloud(
 
     Raises:
         CloudError: an unreadable file, NaN or infinite coordinates.
+        CloudTooLarge: more than ``max_points`` points in the file (found when the chunk
+            that passes it is read: a server's cap on an uploaded scan).
     """
     reader = reader_for(path)
     thin = _Thinner(voxel_m)
@@ -201,6 +204,11 @@ def read_cloud(
         xyz = np.asarray(chunk.xyz)
         _check_finite(xyz, n_read, path.name)
         n_read += len(xyz)
+        if max_points is not None and n_read > max_points:
+            raise CloudTooLarge(
+                f"{path.name}: holds more than {max_points} points, more than are taken here: "
+                "thin it (voxels) or crop it first"
+            )
         if not len(xyz):
             continue
         if thin.origin is None:  # float32 offsets from the first chunk's corner
@@ -258,20 +266,20 @@ def _sample(n: int, m: int) -> NDArray[np.int64]:
 
 
 def check_scale(lo: FloatArray, hi: FloatArray, spacing: float, scale: float) -> None:
-    """Refuse a cloud whose size or spacing says its unit is wrong (CloudError)."""
+    """Refuse a cloud whose size or spacing says its unit is wrong (:class:`CloudScaleError`)."""
     extent = float(np.max(hi - lo))
     if extent > MAX_EXTENT_M:
-        raise CloudError(
+        raise CloudScaleError(
             f"the cloud spans {extent:.0f} m (at scale {scale:g}): no robot site is that wide; "
             "a scan in millimetres read as metres? (set scale: 0.001) or crop it"
         )
     if extent < MIN_EXTENT_M:
-        raise CloudError(
+        raise CloudScaleError(
             f"the cloud spans {extent * 1e3:.2f} mm (at scale {scale:g}): a scan in metres "
             "read as millimetres? (check scale)"
         )
     if spacing > MAX_SPACING_M:
-        raise CloudError(
+        raise CloudScaleError(
             f"its points are {spacing:.2f} m apart (median, at scale {scale:g}): that is no "
             "scan of a surface; a scan in millimetres read as metres? (set scale: 0.001)"
         )
@@ -285,15 +293,20 @@ def load_cloud(
     voxel_m: float | None = None,
     noise_m: float | None = None,
     spacing_m: float | None = None,
+    max_points: int | None = None,
 ) -> LoadedCloud:
     """Read, thin and check a scan (:func:`read_cloud`), estimate its spacing and noise,
     and make the margin from them (or from ``noise_m``, ``spacing_m`` where given).
 
     Raises:
-        CloudError: an unreadable, empty, non-finite or absurdly scaled cloud.
+        CloudError: an unreadable, empty, non-finite or absurdly scaled cloud
+            (:class:`~ff3d.errors.CloudScaleError` for the scale,
+            :class:`~ff3d.errors.CloudTooLarge` past ``max_points``).
     """
     t0 = time.perf_counter()
-    pts, rgb, n_read, n_crop = read_cloud(path, scale=scale, crop=crop, voxel_m=voxel_m)
+    pts, rgb, n_read, n_crop = read_cloud(
+        path, scale=scale, crop=crop, voxel_m=voxel_m, max_points=max_points
+    )
     if n_read == 0:
         raise CloudError(f"{path.name}: holds no points")
     if len(pts) == 0:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from ff3d.data import resolve_inside
+from ff3d.data import resolve_scan_file
 from ff3d.errors import CloudError, DataPathError, SceneError
 from ff3d.geometry.bvh import MeshBVH
 from ff3d.geometry.cloud import CloudIndex
@@ -39,7 +39,7 @@ class CloudObstacle:
 @lru_cache(maxsize=16)
 def _loaded(key: str, base_dir: str) -> tuple[LoadedCloud, CloudIndex]:
     spec = CloudSpec(**json.loads(key))
-    path = resolve_inside(Path(base_dir), spec.file, "scan file")
+    path = resolve_scan_file(Path(base_dir), spec.file)
     crop = None
     if spec.crop_min is not None and spec.crop_max is not None:
         crop = (

@@ -6,7 +6,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from ff3d.errors import CloudError
 from ff3d.scene.scans.chunk import Chunk, chunks_of
@@ -15,6 +14,8 @@ from ff3d.scene.scans.chunk import Chunk, chunks_of
 def load_points(path: Path, file_type: str) -> tuple[np.ndarray, np.ndarray | None]:
     """A file trimesh reads, as ``(points (n, 3), rgb (n, 3) uint8 or None)``: a point
     cloud's points, or a mesh's vertices (a scanned mesh is a cloud of its vertices)."""
+    import trimesh  # imported when a scan of its formats is first read (.registry)
+
     try:
         loaded = trimesh.load(str(path), file_type=file_type, process=False)
     except Exception as e:  # trimesh raises many types for unreadable files

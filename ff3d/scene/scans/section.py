@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ff3d.data import resolve_inside
+from ff3d.data import resolve_scan_file
 from ff3d.errors import DataPathError
 from ff3d.scene.document import Doc, read_pose
 from ff3d.scene.scans.registry import suffixes
@@ -18,7 +18,8 @@ def parse_cloud(g: Doc, base: Path, d: Doc) -> dict[str, Any]:
     """The ``cloud:`` section ``g`` (a :class:`~ff3d.scene.document.Doc`) of obstacle ``d``
     as :class:`~ff3d.scene.model.ObstacleSpec` keywords: ``cloud`` and, from
     ``cloud.frame`` (the scan's pose in the world; ``xyz`` and ``rpy`` or ``wxyz``), the
-    obstacle's pose. The file must be in the scene's folder (as mesh files)."""
+    obstacle's pose. The file must be in the scene's folder (as mesh files), or be an
+    uploaded scan's reference (``@scans/<sha256>.<suffix>``, :func:`~ff3d.data.resolve_scan_file`)."""
     fn = g.string("file")
     ext = Path(fn).suffix.lower()
     if ext not in suffixes():
@@ -26,7 +27,7 @@ def parse_cloud(g: Doc, base: Path, d: Doc) -> dict[str, Any]:
             "file", f"unsupported scan format {ext or '(none)'}; use one of {', '.join(suffixes())}"
         )
     try:
-        resolve_inside(base, fn, "scan file")
+        resolve_scan_file(base, fn)
     except DataPathError as e:
         g.fail("file", str(e))
     kw: dict[str, Any] = {"file": fn, "scale": g.number("scale", 1.0, lo=0, lo_open=True)}

@@ -21,6 +21,7 @@ from ff3d.geometry.transforms import FloatArray
 
 if TYPE_CHECKING:
     from ff3d.scene.geometry import SceneGeometry
+    from ff3d.scene.scans.obstacle import CloudObstacle
 
 #: Points a view holds at most (a seeded random sample of the cloud beyond that).
 MAX_VIEW_POINTS = 500_000
@@ -58,29 +59,44 @@ def _cloud(geometry: SceneGeometry, name: str):
 
 def cloud_view(
     geometry: SceneGeometry, name: str, *, colour_by: str = "height",
-    max_points: int = MAX_VIEW_POINTS,
+    max_points: int = MAX_VIEW_POINTS, span: tuple[float, float] | None = None,
 ) -> CloudView:  # fmt: skip
     """Cloud obstacle ``name`` as points to draw, coloured by world height (``height``),
     by distance to the robot's base (``distance``), or by the scan's colours (``rgb``;
-    by height where the scan has none)."""
+    by height where the scan has none); ``span`` (m): the heights or distances the
+    colour ramp runs over (default: this cloud's own; several clouds drawn together
+    share one, so that a level soffit is one colour and not its noise stretched)."""
+    i, c = _cloud(geometry, name)
+    scene = geometry.scene
+    return view_of_cloud(c, scene.obstacles[i].T_world_obstacle, scene.robot.T_world_base[:3, 3],
+                         colour_by=colour_by, max_points=max_points, span=span)  # fmt: skip
+
+
+def view_of_cloud(
+    c: CloudObstacle, T_world_cloud: FloatArray, robot_at: FloatArray, *,
+    colour_by: str = "height", max_points: int = MAX_VIEW_POINTS,
+    span: tuple[float, float] | None = None,
+) -> CloudView:  # fmt: skip
+    """:func:`cloud_view` of one cloud obstacle ``c`` posed at ``T_world_cloud`` (4, 4),
+    the robot's base at ``robot_at`` (3,) world m: what a face draws without a whole
+    :class:`~ff3d.scene.geometry.SceneGeometry` (a scene whose other checks fail)."""
     if colour_by not in COLOUR_BY:
         raise ValueError(f"colour_by: one of {', '.join(COLOUR_BY)}, got {colour_by!r}")
-    i, c = _cloud(geometry, name)
     pts = c.cloud.points
     n = len(pts)
     pick = np.arange(n)
     if n > max_points:
         pick = np.sort(np.random.default_rng(0).choice(n, size=max_points, replace=False))
-    T = geometry.scene.obstacles[i].T_world_obstacle
+    T = np.asarray(T_world_cloud, dtype=np.float64)
     world = pts[pick] @ T[:3, :3].T + T[:3, 3]
     if colour_by == "rgb" and c.cloud.rgb is not None:
         colors = c.cloud.rgb[pick]
     else:
         if colour_by == "distance":
-            v = np.linalg.norm(world - geometry.scene.robot.T_world_base[:3, 3], axis=1)
+            v = np.linalg.norm(world - np.asarray(robot_at, dtype=np.float64), axis=1)
         else:
             v = world[:, 2]
-        lo, hi = float(v.min()), float(v.max())
+        lo, hi = (float(v.min()), float(v.max())) if span is None else span
         colors = _ramp((v - lo) / (hi - lo) if hi > lo else np.zeros_like(v))
     return CloudView(world.astype(np.float32), np.ascontiguousarray(colors),
                      c.cloud.report.spacing_m, len(pick), n)  # fmt: skip
@@ -120,4 +136,5 @@ __all__ = [
     "cloud_view",
     "pick_on_surface",
     "region_on_surface",
+    "view_of_cloud",
 ]

@@ -65,7 +65,7 @@ def test_the_search_is_brute_force_over_every_point_and_triangle() -> None:
     # the hint (the last step's best) does not change the answer
     only = obs.with_active([False, True])
     A, B = np.array([0.3, 0.4, 0.3]), np.array([0.35, 0.45, 0.05])
-    from ff3d.geometry.bvh import min_focal_sum_nb
+    from ff3d.geometry.focal import min_focal_sum_nb
 
     pt = np.empty(3)
     v0, o0, e0 = min_focal_sum_nb(A, B, only.kernel_args(), -1, -1, only.scratch(), pt)
