@@ -29,7 +29,9 @@ The fixtures (``tests/data/robots/``): ``kr6r700sixx_support/`` is the KUKA laid
 ROS package (``urdf/kr6r700sixx.urdf`` and STL meshes in ``meshes/``, referenced as
 ``package://kr6r700sixx_support/meshes/...``, made from the same primitives with trimesh);
 ``abb_irb4600_j6_offset/`` is the ABB with J6's axis moved 5 mm sideways off the wrist
-centre, an almost-OPW arm that must be recognised as not OPW.
+centre, an almost-OPW arm that must be recognised as not OPW; ``abb_irb4600_j6_offset_20mm/``
+the same with 20 mm (an arm the numeric IK plans for, whose wrist and flange need fields of
+their own).
 
 The data types and the URDF writer are those of ``robots/urdf_writer.py`` (shared with
 ``make_denso_urdf.py``); this script describes the arms and meshes the fixture.
@@ -167,12 +169,21 @@ def abb_irb4600(j6_lateral_offset: float = 0.0) -> Arm:
             *about,
         )
     return Arm(
-        "abb_irb4600_60_205" if not j6_lateral_offset else "abb_irb4600_j6_offset",
+        fixture_name(j6_lateral_offset),
         about,
         links,
         joints,
         {"body": "0.93 0.93 0.91 1", "dark": "0.3 0.31 0.33 1"},
     )
+
+
+def fixture_name(j6_lateral_offset: float) -> str:
+    """The ABB's name, or its fixture's: ``abb_irb4600_j6_offset`` (5 mm) and
+    ``abb_irb4600_j6_offset_20mm``."""
+    if not j6_lateral_offset:
+        return "abb_irb4600_60_205"
+    mm = round(j6_lateral_offset * 1e3)
+    return "abb_irb4600_j6_offset" + ("" if mm == 5 else f"_{mm}mm")
 
 
 # ---------------------------------------------------------------------------------------
@@ -516,8 +527,10 @@ def robot_files() -> dict[str, bytes]:
 
 def fixture_files() -> dict[str, bytes]:
     """The test fixtures: file contents by path relative to ``tests/data/robots/``."""
-    offset = abb_irb4600(j6_lateral_offset=5 * MM)
-    files = {f"{offset.name}/{offset.name}.urdf": render_urdf(offset, STYLE).encode()}
+    files = {}
+    for mm in (5, 20):
+        offset = abb_irb4600(j6_lateral_offset=mm * MM)
+        files[f"{offset.name}/{offset.name}.urdf"] = render_urdf(offset, STYLE).encode()
     files.update(ros_package_fixture())
     return files
 

@@ -6,8 +6,12 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from app.cli.common import EXIT_OK, CLIError, Command
+
+if TYPE_CHECKING:
+    from ff3d.kinematics.robot import Robot
 
 
 def _robot_source(arg: str, packages: Sequence[str]) -> tuple[Path, object]:
@@ -56,7 +60,24 @@ def cmd_robot(args: argparse.Namespace) -> int:
     path, search = _robot_source(args.robot, args.package)
     robot = load_robot(path, tip_link=args.tip, search=search)  # type: ignore[arg-type]
     print(robot_text(robot_report(robot), path))
+    print("\n".join(time_law_lines(robot, path)))
     return EXIT_OK
+
+
+def time_law_lines(robot: Robot, urdf: Path) -> list[str]:
+    """The time law's limits for the arm (the URDF's velocities, the profile's
+    accelerations and jerks, or the documented defaults, and which), or why it has none."""
+    from ff3d.errors import ProfileError
+    from ff3d.kinematics.profile import joint_limits, limits_lines, load_profile
+
+    try:
+        limits = joint_limits(robot.velocity_limits, load_profile(urdf), names=robot.joint_names)
+    except ProfileError as e:
+        return [f"time law: no limits ({e})"]
+    return [
+        "time law (ff3d plan --timed, ff3d export):",
+        *(f"  {line}" for line in limits_lines(limits)),
+    ]
 
 
 COMMANDS = (

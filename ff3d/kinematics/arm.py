@@ -14,6 +14,13 @@ Protected links (the paper's section 4, generalised; docs/method-decisions.md):
   wrist housing (the collision geometry J5 moves, at every J5 angle), as the Denso
   decision does by hand; for a UR-style arm (J4 parallel to J3) on J3's child, from J3's
   axis to J4's axis past which it is stretched the same way over J4's housing.
+- **elbow** (for a roll wrist: the housing J3 moves, where J4's motor sits), **wrist** and
+  **flange**: the links J3, J5 and J6 move (each with the fixed links after it),
+  and **tool**: the spray gun, a capsule from the flange to the nozzle (the exact check's
+  body): each an ellipsoid whose D_min (Cx = Kp) is the smallest one, about the centre of
+  the link's collision geometry along the best of its principal axes and its joint's axis,
+  that contains all of it (:func:`enclosing_foci`); its shell is
+  :data:`SMALL_LINK_SHELL_M` thick across the link (:func:`shell_er`).
 - **stream**: the stream link itself (the paper's values).
 
 The start configuration, when a scene gives no ``robot.home``: the IK solution at the
@@ -41,6 +48,14 @@ ARM_KP = 1.1
 SWEEP_SAMPLES = 49
 #: The extension is sized in steps of this (m).
 EXTENSION_STEP_M = 1e-3
+#: How far D_max reaches beyond D_min across the wrist, the flange and the tool (m): the
+#: arm links' Er (0.15) would give these short ellipsoids a shell of a few centimetres.
+SMALL_LINK_SHELL_M = 0.05
+#: Radius of the spray gun's capsule from the flange to the nozzle (m): the exact check's
+#: tool body and the tool's field.
+TOOL_RADIUS_M = 0.015
+#: A tool offset shorter than this is folded into the flange: no tool body, no field (m).
+TOOL_MIN_LENGTH_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -54,6 +69,8 @@ class ProtectedLink:
     p2: tuple[float, float, float]
     transfer: str
     note: str
+    er: float | None = None  # its own Er and Kp (the wrist, flange, tool), else the arm links'
+    kp: float | None = None
 
 
 @dataclass(frozen=True)
@@ -223,18 +240,154 @@ def _forearm(robot: Robot, Ts: FloatArray, o, a, kp: float) -> tuple[ProtectedLi
     return fore, warnings
 
 
-def protected_links(robot: Robot, kp: float = ARM_KP) -> DerivedLinks:
-    """The forearm and the upper arm of any 6-revolute arm, from its joint axes and its
-    collision geometry (the stream is the stream link; it needs no geometry)."""
+def enclosing_foci(
+    points: FloatArray, axes: FloatArray, kp: float
+) -> tuple[FloatArray, FloatArray, float]:
+    """The foci of the smallest ellipsoid ``Cx = kp`` that contains ``points`` (N, 3),
+    centred on the points' bounding box in the frame of one of ``axes`` (K, 3 unit
+    directions: the one giving the smallest ellipsoid): ``(P1, P2, c)``, ``c`` half the
+    focal distance (m). ``P1`` is the focus on the positive side of the axis.
+
+    An ellipsoid ``Cx = K`` about foci ``m +- c u`` has semi-axes ``K c`` and ``c
+    sqrt(K^2 - 1)``: a point at ``x`` along ``u`` and ``r`` from the axis is inside it
+    while ``c^2 >= x^2 / K^2 + r^2 / (K^2 - 1)``, so the smallest ``c`` is the largest of
+    that over the points."""
+    best: tuple[float, FloatArray, FloatArray] | None = None
+    for u in axes:
+        u = u / np.linalg.norm(u)
+        v = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+        v /= np.linalg.norm(v)
+        frame = np.stack([u, v, np.cross(u, v)])
+        local = points @ frame.T
+        centre = 0.5 * (local.min(axis=0) + local.max(axis=0))
+        d = local - centre
+        c = float(
+            np.sqrt(np.max(d[:, 0] ** 2 / kp**2 + (d[:, 1] ** 2 + d[:, 2] ** 2) / (kp**2 - 1)))
+        )
+        if best is None or c < best[0]:
+            best = (c, centre @ frame, u)
+    assert best is not None
+    c, m, u = best
+    c = max(c, 1e-3)
+    return m + c * u, m - c * u, c
+
+
+#: The Kp tried for the wrist, flange and tool: the one with the smallest D_min is kept
+#: (the arm links' 1.1 makes a cigar 2.4 times longer than wide, far too long for a
+#: compact wrist housing).
+SMALL_LINK_KP = tuple(float(k) for k in np.round(np.arange(1.05, 3.001, 0.05), 2))
+
+
+def fit_small_link(
+    points: FloatArray, axes: FloatArray
+) -> tuple[FloatArray, FloatArray, float, float]:
+    """:func:`enclosing_foci` with Kp chosen among :data:`SMALL_LINK_KP` for the
+    smallest D_min (its volume ``Kp (Kp^2 - 1) c^3``): ``(P1, P2, c, Kp)``."""
+    best = None
+    for kp in SMALL_LINK_KP:
+        P1, P2, c = enclosing_foci(points, axes, kp)
+        volume = kp * (kp * kp - 1.0) * c**3
+        if best is None or volume < best[0]:
+            best = (volume, P1, P2, c, kp)
+    assert best is not None
+    return best[1], best[2], best[3], best[4]
+
+
+def shell_er(c: float, kp: float, shell_m: float = SMALL_LINK_SHELL_M) -> float:
+    """The Er that makes an ellipsoid of half focal distance ``c`` (m) reach ``shell_m``
+    beyond its D_min (``Cx = kp``) across its axis: D_max's semi-minor axis ``c
+    sqrt((Kp + Er)^2 - 1)`` is D_min's plus ``shell_m``."""
+    b = c * math.sqrt(kp * kp - 1.0) + shell_m
+    return math.sqrt((b / c) ** 2 + 1.0) - kp
+
+
+def _principal_axes(points: FloatArray) -> FloatArray:
+    """The points' principal directions (3, 3), rows."""
+    d = points - points.mean(axis=0)
+    return np.linalg.eigh(d.T @ d)[1].T
+
+
+def _small_link(
+    robot: Robot, Ts: FloatArray, zp_a: FloatArray, j: int, name: str
+) -> ProtectedLink | None:
+    """The field of the link joint ``j`` moves (with the fixed links after it), sized on
+    its collision geometry (None without any), in that link's frame."""
+    link = _child_of_joint(robot, j)
+    parts = _geometry_points(robot, _links_moved_by(robot, j))
+    pts = _world_points(Ts, parts)
+    if len(pts) < 2:
+        return None
+    axes = np.vstack([_principal_axes(pts), zp_a[j][None, :]])
+    P1, P2, c, kp = fit_small_link(pts, axes)
+    ahead = Ts[-1, :3, 3] + 0.1 * Ts[-1, :3, 2]  # a point beyond the flange
+    if np.linalg.norm(P1 - ahead) > np.linalg.norm(P2 - ahead):
+        P1, P2 = P2, P1  # P1 the focus nearer the nozzle, where the force acts (eq. 8)
+    names = ", ".join(robot.link_names[i] for i in _links_moved_by(robot, j))
+    return ProtectedLink(
+        name=name,
+        link=robot.link_names[link],
+        p1=_in_link(Ts, link, P1),
+        p2=_in_link(Ts, link, P2),
+        transfer="direct",
+        note=f"D_min the smallest ellipsoid holding {names} ({2 * c * 1e3:.0f} mm between the foci)",
+        er=shell_er(c, kp),
+        kp=kp,
+    )
+
+
+def tool_link(
+    robot: Robot, T_flange_nozzle: FloatArray, radius_m: float = TOOL_RADIUS_M
+) -> ProtectedLink | None:  # fmt: skip
+    """The spray gun's field, in the flange's frame: D_min the smallest ellipsoid that
+    holds the capsule of ``radius_m`` from the flange to the nozzle (the exact check's
+    tool body); None for a tool offset shorter than :data:`TOOL_MIN_LENGTH_M`."""
+    t = np.asarray(T_flange_nozzle, dtype=np.float64)[:3, 3]
+    length = float(np.linalg.norm(t))
+    if length < TOOL_MIN_LENGTH_M:
+        return None
+    u = t / length
+    v = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+    v /= np.linalg.norm(v)
+    a = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)[:, None]
+    ring = radius_m * (np.cos(a) * v + np.sin(a) * np.cross(u, v))
+    pts = np.vstack([ring, ring + t, -radius_m * u, t + radius_m * u])
+    P1, P2, c, kp = fit_small_link(pts, u[None, :])
+    return ProtectedLink(
+        name="tool",
+        link=robot.link_names[-1],
+        p1=tuple(float(v) for v in P1),  # type: ignore[arg-type]
+        p2=tuple(float(v) for v in P2),  # type: ignore[arg-type]
+        transfer="direct",
+        note=f"D_min holds the gun's capsule ({length * 1e3:.0f} mm, radius {radius_m * 1e3:.0f} mm)",
+        er=shell_er(c, kp),
+        kp=kp,
+    )
+
+
+def protected_links(
+    robot: Robot, kp: float = ARM_KP, T_flange_nozzle: FloatArray | None = None
+) -> DerivedLinks:
+    """The forearm, the upper arm, the wrist, the flange and (given the tool's pose on
+    the flange) the tool of any 6-revolute arm, from its joint axes and its collision
+    geometry (the stream is the stream link; it needs no geometry)."""
     base = robot.with_base_pose(np.eye(4))
     Ts = base.fk(np.zeros(robot.n_joints))
     zp = zero_pose_axes(robot)
     fore, warnings = _forearm(robot, Ts, zp.o, zp.a, kp)
     upper = _upper_arm(robot, Ts, zp.o, zp.a)
-    for f in (fore, upper):
+    links = [fore, upper]
+    roll = fore.link != robot.link_names[_child_of_joint(robot, 2)]
+    small_links = ((2, "elbow"),) if roll else ()  # a UR-style forearm is J3's child
+    for j, name in (*small_links, (4, "wrist"), (5, "flange")):
+        small = _small_link(base, Ts, zp.a, j, name)
+        if small is not None:
+            links.append(small)
+    if T_flange_nozzle is not None and (tool := tool_link(base, T_flange_nozzle)) is not None:
+        links.append(tool)
+    for f in links:
         if math.dist(f.p1, f.p2) < 1e-3:
             warnings.append(f"{f.name}: its foci nearly coincide; give fields: by hand")
-    return DerivedLinks((fore, upper), tuple(warnings))
+    return DerivedLinks(tuple(links), tuple(warnings))
 
 
 # ---------------------------------------------------------------------------------------
@@ -317,14 +470,17 @@ def robot_report(robot: Robot) -> RobotReport:
         ik=ik,
         derived=derived,
         reach_m=reach_m(robot),
-        warnings=tuple(geometry_warnings(robot)) + derived.warnings,
+        warnings=robot.warnings + tuple(geometry_warnings(robot)) + derived.warnings,
     )
 
 
 __all__ = [
+    "SMALL_LINK_SHELL_M",
+    "TOOL_RADIUS_M",
     "DerivedLinks",
     "ProtectedLink",
     "RobotReport",
+    "enclosing_foci",
     "geometry_warnings",
     "limit_margin",
     "mid_range",
@@ -332,5 +488,7 @@ __all__ = [
     "reach_m",
     "robot_report",
     "shape_points",
+    "shell_er",
     "start_configuration",
+    "tool_link",
 ]

@@ -1,9 +1,10 @@
 """Kinematic model of a serial arm read from a URDF, and fast forward kinematics.
 
-The URDF is parsed once (through yourdfpy, after a safe XML parse: no DTD, no entities)
-into plain numpy arrays; forward kinematics is a compiled loop over the chain. Any serial
-chain of 6 revolute joints from the URDF's root to the tip (the flange) works, with fixed
-joints anywhere; anything else is refused naming the joint. Mesh URIs (``package://``,
+The URDF is parsed once (after a safe XML parse: no DTD, no entities; its links and joints
+read as yourdfpy reads them, :mod:`ff3d.kinematics.urdf_tree`) into plain numpy arrays;
+forward kinematics is a compiled loop over the chain. Any serial chain of 6 revolute
+joints from the URDF's root to the tip (the flange) works, with fixed joints anywhere;
+anything else is refused naming the joint. Mesh URIs (``package://``,
 ``file://``, relative names) resolve by :func:`ff3d.data.resolve_mesh_uri`; a robot that
 is not in ``robots/`` is *staged* (:func:`stage_urdf_file`, :func:`stage_inline_robot`):
 copied into the robot cache with every mesh URI resolved, so that any URDF reader finds
@@ -18,7 +19,6 @@ import dataclasses
 import io
 import math
 import os
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -39,11 +39,11 @@ from ff3d.data import (
 )
 from ff3d.errors import DataPathError, RobotModelError
 from ff3d.geometry.transforms import FloatArray, is_rotation
+from ff3d.kinematics.urdf_tree import parse_urdf_xml, read_urdf
+from ff3d.kinematics.visuals import fall_back_to_collision, visual_warnings
 
 key_on_sources(__file__)  # this module's kernels are keyed on every kernel source (ff3d._compile)
 
-#: A URDF larger than this is refused (a real one is well under 1 MiB without meshes).
-MAX_URDF_BYTES = 8 * 2**20
 #: The number of actuated joints every arm must have.
 N_JOINTS = 6
 
@@ -87,6 +87,8 @@ class Robot:
         collision: the links' collision primitives.
         home: ``(n_joints,)`` the joints a plan starts nearest to, in the scene this arm
             was prepared for (:func:`ff3d.planning.planner.prepare`), or None.
+        warnings: what the loader let pass: visual meshes missing, drawn with the
+            collision geometry instead.
     """
 
     name: str
@@ -102,6 +104,7 @@ class Robot:
     T_world_base: FloatArray
     collision: tuple[CollisionShape, ...] = ()
     home: FloatArray | None = None
+    warnings: tuple[str, ...] = ()  # visual meshes missing (ff3d.kinematics.visuals)
 
     @property
     def n_joints(self) -> int:
@@ -254,56 +257,6 @@ def fk_batch_nb(kin, qs, out):  # pragma: no cover - compiled
 
 # ---------------------------------------------------------------------------------------
 # reading a URDF
-
-
-def parse_urdf_xml(data: bytes, source: str) -> Any:
-    """The URDF's XML root element, parsed safely: no DTD or entity (no XML entity
-    expansion, no external entity can read a file), no network, bounded size.
-
-    Raises:
-        RobotModelError: not a URDF, too large, or a DTD/entity in it.
-    """
-    from lxml import etree
-
-    if len(data) > MAX_URDF_BYTES:
-        raise RobotModelError(
-            f"{source}: the URDF is {len(data) / 2**20:.1f} MiB; at most {MAX_URDF_BYTES // 2**20} MiB"
-        )
-    if re.search(rb"<!(DOCTYPE|ENTITY)", data, re.IGNORECASE):
-        raise RobotModelError(f"{source}: a URDF with a DTD or entities is refused")
-    parser = etree.XMLParser(
-        resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False
-    )
-    try:
-        root = etree.fromstring(data, parser=parser)
-    except etree.XMLSyntaxError as e:
-        raise RobotModelError(f"{source}: not valid XML: {e}") from None
-    tree = root.getroottree()
-    if tree.docinfo.doctype or tree.docinfo.internalDTD is not None or b"<!ENTITY" in data:
-        raise RobotModelError(f"{source}: a URDF with a DTD or entities is refused")
-    if root.tag != "robot":
-        raise RobotModelError(f"{source}: not a URDF (the root element is <{root.tag}>)")
-    return root
-
-
-def _read_urdf(path: Path) -> Any:
-    """The yourdfpy model of a URDF file (parsed safely) and its XML root."""
-    import yourdfpy
-
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise RobotModelError(f"{path}: cannot read: {e.strerror or e}") from None
-    root = parse_urdf_xml(data, str(path))
-    from lxml import etree
-
-    try:
-        urdf = yourdfpy.URDF.load(
-            io.BytesIO(etree.tostring(root)), load_meshes=False, build_scene_graph=False
-        )
-    except Exception as e:  # yourdfpy raises a variety of parse errors
-        raise RobotModelError(f"{path}: cannot read URDF: {e}") from None
-    return urdf
 
 
 def _link_children(urdf) -> dict[str, list]:
@@ -514,7 +467,7 @@ def _joint_arrays(chain: list, source: str) -> dict[str, Any]:
 def _load(path: str, stamp: tuple[int, int], tip: str | None, search: MeshSearch | None) -> Robot:
     """The robot of one version of a URDF file (``stamp``: its mtime and size)."""
     p = Path(path)
-    urdf = _read_urdf(p)
+    urdf = read_urdf(p)
     source = str(p)
     links = {link.name: link for link in urdf.robot.links}
     tip = tip if tip is not None else default_tip(urdf, source)
@@ -534,6 +487,7 @@ def _load(path: str, stamp: tuple[int, int], tip: str | None, search: MeshSearch
         link_names=tuple(link_names),
         T_world_base=np.eye(4),
         collision=tuple(collision),
+        warnings=tuple(visual_warnings(urdf.xml_root, search)),
         **_joint_arrays(chain, source),
     )
 
@@ -581,9 +535,11 @@ def _mesh_elements(root) -> list[tuple[str, Any]]:
 
 
 def _staged_urdf(root, search: MeshSearch, source: str) -> bytes:
-    """The URDF with every mesh URI replaced by the absolute path it resolves to."""
+    """The URDF with every mesh URI replaced by the absolute path it resolves to (a
+    missing visual mesh by the link's collision geometry: :mod:`ff3d.kinematics.visuals`)."""
     from lxml import etree
 
+    fall_back_to_collision(root, search)
     for link, mesh in _mesh_elements(root):
         uri = mesh.get("filename") or ""
         try:
@@ -604,6 +560,8 @@ def stage_urdf_file(path: Path, search: MeshSearch) -> str:
     return stage_robot(_staged_urdf(root, search, str(path)))
 
 
+#: The name of the URDF written beside an inline robot's files to check it.
+STAGED_CHECK = "ff3d-check"
 #: Limits of a robot sent inline (the URDF and its files, decoded).
 MAX_INLINE_FILES = 256
 MAX_INLINE_BYTES = 64 * 2**20
@@ -629,11 +587,41 @@ def stage_inline_robot(
     root = parse_urdf_xml(urdf_text.encode(), source)
     try:
         where = checked_relative(urdf_path)
+        _check_inline_robot(root, where, {checked_relative(n): v for n, v in files.items()}, source)
         folder = stage_files(files)
     except DataPathError as e:
         raise RobotModelError(f"{source}: {e}") from None
     search = MeshSearch((folder / where).parent, folder)
     return stage_robot(_staged_urdf(root, search, source))
+
+
+def _check_inline_robot(root: Any, where: str, files: Mapping[str, bytes], source: str) -> None:
+    """The inline robot loaded from a temporary copy of its files, before anything is
+    staged: a robot refused (a mesh it does not send, a mesh that is no mesh, no 6-axis
+    arm) leaves nothing in the robot cache, and its message shows no server folder."""
+    import copy
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="ff3d-robot-") as tmp:
+        folder = Path(tmp).resolve()
+        for name, data in files.items():
+            try:
+                (folder / name).parent.mkdir(parents=True, exist_ok=True)
+                (folder / name).write_bytes(data)
+            except OSError:  # "a" and "a/b": a name that is a file and a folder
+                raise RobotModelError(
+                    f"{source}: file {name!r}: its name clashes with another's"
+                ) from None
+        try:
+            search = MeshSearch((folder / where).parent, folder)
+            urdf = folder / f".{STAGED_CHECK}.urdf"
+            urdf.write_bytes(_staged_urdf(copy.deepcopy(root), search, source))
+            load_robot(urdf)
+        except RobotModelError as e:
+            said = str(e).replace(f"{urdf}: ", "").replace(str(folder), "the robot's files")
+            raise RobotModelError(
+                said if said.startswith(source) else f"{source}: {said}"
+            ) from None
 
 
 # ---------------------------------------------------------------------------------------
@@ -649,7 +637,10 @@ class UploadedRobot:
         urdf_text: the URDF.
         urdf_path: where it sits among ``files``.
         files: its mesh files by their path in the package.
-        missing: the mesh URIs no uploaded file provides yet (file names to upload).
+        missing: the collision mesh URIs no uploaded file provides yet (file names to
+            upload: planning needs them).
+        missing_visuals: the visual mesh URIs no uploaded file provides (a trimmed
+            package: those links are drawn with their collision geometry).
     """
 
     name: str
@@ -657,6 +648,7 @@ class UploadedRobot:
     urdf_path: str
     files: dict[str, bytes]
     missing: tuple[str, ...]
+    missing_visuals: tuple[str, ...] = ()
 
 
 def _unzip(name: str, data: bytes, budget: list[int]) -> dict[str, bytes]:
@@ -712,7 +704,8 @@ def _placed(uri: str, urdf_path: str, loose: dict[str, bytes], files: dict[str, 
 def robot_from_upload(uploaded: Mapping[str, bytes]) -> UploadedRobot:
     """The robot in uploaded files (name -> bytes): a ``.zip`` of the package folder, or
     the ``.urdf`` and its mesh files uploaded one by one (then each mesh goes where the
-    URDF looks for it). ``missing`` says which meshes are still to come.
+    URDF looks for it). ``missing`` says which collision meshes are still to come; a
+    visual mesh is never waited for (``missing_visuals``: drawn with the collision geometry).
 
     Raises:
         RobotModelError: no URDF or several, a bad zip, too many or too large files.
@@ -746,5 +739,13 @@ def robot_from_upload(uploaded: Mapping[str, bytes]) -> UploadedRobot:
         depth = max([u.count("../") for u in uris if not u.startswith("package://")] + [0])
         where = "/".join(["urdf"] * depth + [where])
     files = dict(packaged)
-    missing = tuple(u for u in uris if not _placed(u, where, loose, files))
-    return UploadedRobot(root.get("name", "robot"), text, where, files, missing)
+    absent = [u for u in uris if not _placed(u, where, loose, files)]
+    needed = {m.get("filename") or "" for m in root.iter("mesh") if _in_collision(m)}
+    missing = tuple(u for u in absent if u in needed)
+    visuals = tuple(u for u in absent if u not in needed)
+    return UploadedRobot(root.get("name", "robot"), text, where, files, missing, visuals)
+
+
+def _in_collision(element: Any) -> bool:
+    """Whether an XML element lies inside a ``<collision>``."""
+    return any(a.tag == "collision" for a in element.iterancestors())

@@ -1,13 +1,15 @@
 """The REST API's robots: ``GET /robots`` with each arm's IK kind, and ``POST /plan``
-with a robot sent inline (the URDF text and its meshes as base64), over HTTP on a real
-uvicorn server on 127.0.0.1; the inline robot is checked (no entity, no file outside the
-upload, its meshes counted against the triangle limit) and errors name the request's
-field."""
+with a robot sent inline (the URDF text and its meshes as base64, or the package folder
+as one zip archive), over HTTP on a real uvicorn server on 127.0.0.1; the inline robot is
+checked (no entity, no file outside the upload, no zip-slip or bomb, its meshes counted
+against the triangle limit) and errors name the request's field."""
 
 from __future__ import annotations
 
 import base64
-from collections.abc import Iterator
+import io
+import zipfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -36,9 +38,29 @@ def _inline_kuka() -> dict[str, Any]:
     }
 
 
+def _zipped(files: dict[str, bytes]) -> str:
+    """A zip archive of ``files`` (name -> bytes), base64, as a request sends it."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in files.items():
+            z.writestr(name, data)
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def _package_files(skip: str = "") -> dict[str, bytes]:
+    """The KUKA's ROS package folder as a zip holds it (``kr6r700sixx_support/...``)."""
+    return {
+        f"kr6r700sixx_support/{p.relative_to(PKG)}": p.read_bytes()
+        for p in sorted(PKG.rglob("*"))
+        if p.is_file() and (not skip or skip not in p.name)
+    }
+
+
 @pytest.fixture(scope="module")
-def base_url() -> Iterator[str]:
-    with api_server(workers=1) as url:  # uvicorn on a free loopback port, pool warm
+def base_url(plan_pool: Callable[[int], Any]) -> Iterator[str]:
+    with api_server(
+        workers=1, pool=plan_pool(1)
+    ) as url:  # uvicorn on a free loopback port, pool warm
         yield url
 
 
@@ -115,6 +137,40 @@ def test_inline_robot_errors_name_the_field(base_url: str) -> None:
         r = http.post("/plan", json={"scene": doc, "summary_only": True})
         assert r.status_code == 422
         assert _detail(r)[0] == ["body", "scene", "robot", "urdf"] and "outside" in _detail(r)[1]
+
+
+@pytest.mark.slow
+def test_plan_a_robot_sent_as_its_package_zip(base_url: str) -> None:
+    with httpx.Client(base_url=base_url, timeout=300) as http:
+        body = {"scene": KUKA_SCENE, "robot": {"zip": _zipped(_package_files())}}
+        r = http.post("/plan", json={**body, "summary_only": True})
+        assert r.status_code == 200, r.text
+        s = PlanSummaryResponse.model_validate(r.json()).summary
+        named = http.post("/plan", json={"scene": KUKA_SCENE, "summary_only": True}).json()
+        assert s.completed and s.collisions == [] and s.steps == named["summary"]["steps"]
+        assert s.min_clearance_m == pytest.approx(named["summary"]["min_clearance_m"], abs=1e-9)
+
+
+def test_a_bad_robot_zip_is_a_422_naming_what(base_url: str) -> None:
+    urdf = (PKG / "urdf" / "kr6r700sixx.urdf").read_bytes()
+    bomb = {"robot.urdf": urdf, "meshes/huge.stl": b"\0" * (64 * 2**20 + 1)}
+    cases = [
+        ({"zip": "@@not base64"}, "as base64"),
+        ({"zip": base64.b64encode(b"PK\x03\x04 truncated").decode()}, "zip"),
+        ({"zip": _zipped({"../escape.urdf": urdf})}, "../escape.urdf"),
+        ({"zip": _zipped(bomb)}, "meshes/huge.stl"),
+        ({"zip": _zipped({"README": b"no robot"})}, "no .urdf file"),
+        ({"zip": _zipped(_package_files(skip="link_2"))}, "link_2"),
+    ]
+    with httpx.Client(base_url=base_url, timeout=120) as http:
+        for given, msg in cases:
+            r = http.post("/plan", json={"scene": KUKA_SCENE, "robot": given, "summary_only": True})
+            assert r.status_code == 422, r.text
+            loc, got = _detail(r)
+            assert loc == ["body", "robot", "zip"] and msg in got, (loc, got)
+        both = {"zip": _zipped(_package_files()), "urdf": "ur10e"}
+        r = http.post("/plan", json={"scene": KUKA_SCENE, "robot": both, "summary_only": True})
+        assert r.status_code == 422 and "not both" in r.text
 
 
 def test_per_link_overrides_on_a_derived_robot(base_url: str) -> None:

@@ -163,11 +163,16 @@ def test_fields_omitted_are_the_papers_on_the_denso_and_derived_elsewhere() -> N
         ("stream", "stream", "direct"),
         ("forearm", "link_4", "direct"),
         ("upper_arm", "link_2", "perpendicular"),
+        ("elbow", "link_3", "direct"),
+        ("wrist", "link_5", "direct"),
+        ("flange", "link_6", "direct"),
     ]
-    # the paper's force laws on them
+    # the paper's force laws on the paper's links; the arm links' Kf on the others, each
+    # with its own Kp and Er (tests/ff3d/kinematics/test_small_links.py)
     paper = {f.name: f for f in paper_fields()}
-    for f in kuka.fields:
+    for f in kuka.fields[:3]:
         assert (f.kf, f.kp, f.er) == (paper[f.name].kf, paper[f.name].kp, paper[f.name].er)
+    assert all(f.kf == paper["forearm"].kf for f in kuka.fields[3:])
     assert kuka.fields[1].p2 == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)  # J4 at the elbow
     assert kuka.fields[2].p1 == pytest.approx((0.315, 0.0, 0.0), abs=1e-12)  # c2 to J3
 
