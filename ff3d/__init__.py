@@ -13,6 +13,8 @@ A script needs these names and nothing deeper::
 - planning: :func:`plan` (with ``verify=True``, the exact check too), :func:`prepare`,
   :func:`verify`, :class:`Trajectory`, :class:`IKFailure`, :class:`PreparedPlan`;
 - robots: :func:`load_robot`, :class:`Robot`, :class:`IKSolver`;
+- whole structures: :func:`place` (a reach study of the candidate bases: ``ff3d-place/1``)
+  and :func:`cover` (the fewest stations, each planned, and the union coat);
 - errors: :class:`InputError` (every mistake of the user's) and its kinds.
 
 Importing ``ff3d`` is cheap: the names load their modules (and compiled kernels) when
@@ -43,6 +45,8 @@ if TYPE_CHECKING:
     from ff3d.planning.planner import prepare
     from ff3d.planning.trajectory import IKFailure, PreparedPlan, Trajectory
     from ff3d.scene import PARAMS, Scene, load_scene, save_scene, scene_from_dict
+    from ff3d.stations.cover import cover
+    from ff3d.stations.place import place
     from ff3d.verification.check import verify
 
 
@@ -54,6 +58,8 @@ def _engine() -> dict[str, Any]:
     from ff3d.planning.planner import prepare
     from ff3d.planning.trajectory import IKFailure, PreparedPlan, Trajectory
     from ff3d.scene import PARAMS, Scene, load_scene, save_scene, scene_from_dict
+    from ff3d.stations.cover import cover
+    from ff3d.stations.place import place
     from ff3d.verification.check import verify
 
     return {
@@ -62,6 +68,7 @@ def _engine() -> dict[str, Any]:
         "Trajectory": Trajectory, "list_scenes": list_scenes, "load_robot": load_robot,
         "load_scene": load_scene, "plan": plan, "prepare": prepare, "save_scene": save_scene,
         "scene_file": scene_file, "scene_from_dict": scene_from_dict, "verify": verify,
+        "place": place, "cover": cover,
     }  # fmt: skip
 
 
@@ -104,9 +111,11 @@ __all__ = [
     "Scene",
     "SceneError",
     "Trajectory",
+    "cover",
     "list_scenes",
     "load_robot",
     "load_scene",
+    "place",
     "plan",
     "prepare",
     "save_scene",

@@ -38,12 +38,12 @@ config: Any = _numba_config
 
 #: The modules that define compiled kernels.
 KERNEL_MODULES = (
-    "ff3d.geometry.transforms", "ff3d.geometry.bvh", "ff3d.geometry.distance", "ff3d.geometry.cloud",
-    "ff3d.geometry.cloud_distance",
+    "ff3d.geometry.transforms", "ff3d.geometry.bvh", "ff3d.geometry.focal", "ff3d.geometry.cloud",
+    "ff3d.geometry.distance", "ff3d.geometry.cloud_distance",
     "ff3d.kinematics.robot", "ff3d.kinematics.ik_common", "ff3d.kinematics.numeric_ik",
     "ff3d.kinematics.opw", "ff3d.kinematics.ik", "ff3d.coverage.spray", "ff3d.coverage.deposit",
     "ff3d.planning.stream", "ff3d.planning.field", "ff3d.planning.step", "ff3d.planning.reach",
-    "ff3d.verification.clearance",
+    "ff3d.verification.clearance", "ff3d.stations.reach",
 )  # fmt: skip
 
 #: Modules without kernels whose constants kernels read (a kernel holds them compiled in).

@@ -303,6 +303,79 @@ def scene_file(name: str) -> Path:
 
 
 # ---------------------------------------------------------------------------------------
+# uploaded scans: content-addressed files in scan stores
+
+#: How a scene names an uploaded scan: ``@scans/<sha256 of its bytes>.<suffix>``. Only the
+#: servers' upload check writes these files (once it has read the scan), in a scan store;
+#: a scene file never holds one the user typed but that came from an upload.
+SCAN_REF = "@scans/"
+#: The scan stores this process looks in (folders, ``os.pathsep``-separated), most recent
+#: first; processes started later (the API's planning workers) inherit it.
+SCAN_STORES_ENV = "FF3D_SCANS"
+
+
+def scan_stores() -> list[Path]:
+    """The folders uploaded scans are looked up in (:data:`SCAN_STORES_ENV`)."""
+    raw = os.environ.get(SCAN_STORES_ENV, "")
+    return [Path(p) for p in raw.split(os.pathsep) if p.strip()]
+
+
+def add_scan_store(folder: str | os.PathLike[str]) -> Path:
+    """Make this process (and the processes it starts from now on) look up uploaded scans
+    in ``folder`` too (first); the folder, created private to the user (0700)."""
+    path = Path(folder).expanduser().resolve()
+    path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    rest = [str(p) for p in scan_stores() if p.resolve() != path]
+    os.environ[SCAN_STORES_ENV] = os.pathsep.join([str(path), *rest])
+    return path
+
+
+def scan_ref(digest: str, suffix: str) -> str:
+    """The reference of an uploaded scan whose bytes hash to ``digest`` (SHA-256 hex)."""
+    return f"{SCAN_REF}{digest}{suffix.lower()}"
+
+
+def _scan_ref_name(name: str) -> str:
+    """The file name inside a store of a reference (``<digest>.<suffix>``)."""
+    rest = name[len(SCAN_REF) :]
+    digest, dot, suffix = rest.partition(".")
+    if (
+        len(digest) != 64
+        or any(c not in "0123456789abcdef" for c in digest)
+        or not dot
+        or not suffix.isalnum()
+        or suffix != suffix.lower()
+    ):
+        raise Escapes(
+            f"scan file {name!r}: not an uploaded scan's reference (@scans/<sha256>.<suffix>)"
+        )
+    return rest
+
+
+def resolve_scan_file(folder: Path, name: str) -> Path:
+    """The file a scene's ``cloud.file`` names: an uploaded scan (``@scans/...``, looked up
+    in the scan stores), or a file inside the scene's ``folder`` (:func:`resolve_inside`).
+
+    Raises:
+        Escapes: a malformed reference, a name that leaves ``folder``.
+        NotFound: no such file (for a reference: in none of the stores, which are named).
+    """
+    if not str(name).startswith(SCAN_REF):
+        return resolve_inside(folder, name, "scan file")
+    leaf = _scan_ref_name(str(name))
+    stores = scan_stores()
+    for store in stores:
+        path = store / leaf
+        if path.is_file():
+            return path.resolve()
+    where = ", ".join(str(s) for s in stores) or f"none: {SCAN_STORES_ENV} is not set"
+    raise NotFound(
+        f"scan file {name!r}: no such uploaded scan in this server's scan stores ({where}); "
+        "upload the scan again, or name a file beside the scene"
+    )
+
+
+# ---------------------------------------------------------------------------------------
 # files written whole
 
 

@@ -13,7 +13,20 @@ told that an internal error happened (:func:`user_message`, :func:`log_bug`).
 from __future__ import annotations
 
 import logging
+import reprlib
 import traceback
+from typing import Any
+
+_SHOWN = reprlib.Repr()
+_SHOWN.maxstring = _SHOWN.maxother = _SHOWN.maxlong = 60
+_SHOWN.maxlevel, _SHOWN.maxlist, _SHOWN.maxdict = 3, 6, 4
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` cut to at most about 80 characters, for an error message: a 10 MB
+    string, a 400-digit number or a list whose aliases repeat it a billion times is shown
+    by its start (``'xxxx...xxx'``, ``[[1, 2, ...], ...]``), never walked whole."""
+    return _SHOWN.repr(value)
 
 
 class InputError(ValueError):
@@ -51,6 +64,14 @@ class MeshError(InputError):
 
 class CloudError(InputError):
     """A point cloud that cannot be used (unreadable, empty, non-finite, absurdly scaled)."""
+
+
+class CloudScaleError(CloudError):
+    """A cloud whose size or spacing says its unit (``cloud.scale``) is wrong."""
+
+
+class CloudTooLarge(CloudError):
+    """A scan holding more points than its reader was allowed to read."""
 
 
 class RobotModelError(InputError):
@@ -152,6 +173,8 @@ def report(e: BaseException, logger: logging.Logger | None = None) -> str:
 
 __all__ = [
     "CloudError",
+    "CloudScaleError",
+    "CloudTooLarge",
     "DataPathError",
     "Escapes",
     "ExportError",
@@ -171,5 +194,6 @@ __all__ = [
     "is_input_error",
     "log_bug",
     "report",
+    "shown",
     "user_message",
 ]

@@ -388,6 +388,11 @@ def patch_and_region(
             polygon that crosses itself or encloses nothing, a triangle index out of
             range, a mesh region that does not face one way.
     """
+    if spec.faces_facing is not None:
+        raise SceneError(
+            f"{SCENE_KEY}.faces_facing",
+            "faces facing one way make several patches (ff3d.coverage.facing), not one",
+        )
     i = geometry.obstacles.index(surface)
     obs = geometry.scene.obstacles[i]
     T = obs.T_world_obstacle

@@ -94,11 +94,17 @@ def _band(polys: list[FloatArray], lo: float, hi: float) -> FloatArray:
 @dataclass(frozen=True, eq=False)
 class Layer:
     """One raster: the passes run at ``angle`` (rad, from the patch's p axis); ``lines``
-    (K,) are their ``v`` (m) and ``intervals[k]`` the ``(n, 2)`` spans of line k in u."""
+    (K,) are their ``v`` (m) and ``intervals[k]`` the ``(n, 2)`` spans of line k in u;
+    the tool's x axis lies across passes at ``tool_angle`` (None: across its own; an
+    edge pass of a round spray keeps its raster's roll); ``lean`` (K,): each line's
+    stream leans this far (rad) from the normal towards +v (an edge pass aimed into its
+    inside corner, the gun away from the face beside it; None: none)."""
 
     angle: float
     lines: FloatArray
     intervals: tuple[FloatArray, ...]
+    tool_angle: float | None = None
+    lean: FloatArray | None = None
 
 
 def raster_layer(
@@ -146,6 +152,7 @@ class _Leg:
     spray: bool
     label: str
     layer: int  # which raster's across axis holds the tool x axis (-1: the first's)
+    lean: float = 0.0  # the stream's lean towards the layer's +v (rad)
 
 
 def _layer_legs(
@@ -162,6 +169,7 @@ def _layer_legs(
     for k in ks:
         iv = layer.intervals[k][::-1, ::-1] if backwards else layer.intervals[k]
         y = layer.lines[k]
+        lean = 0.0 if layer.lean is None else float(layer.lean[k])
         for j, (u0, u1) in enumerate(iv):
             ends = np.array([[u0, y], [u1, y]]) @ Minv
             if legs:
@@ -172,9 +180,10 @@ def _layer_legs(
                         False,
                         f"{kind} before pass {n}{tag}",
                         index,
+                        lean,
                     )
                 )
-            legs.append(_Leg(ends, True, f"pass {n}{tag}", index))
+            legs.append(_Leg(ends, True, f"pass {n}{tag}", index, lean))
         n += 1
         backwards = not backwards
     return legs, n
@@ -229,6 +238,9 @@ class CoverageLayout:
         layers: the rasters (one, or two for a crosshatch).
         passes: the spray-on passes of the rasters (not counting the edge pass).
         extent: ``(2, 2)``: the path's ``[min, max]`` in base coordinates.
+        parts: a target of several patches (``faces_facing``): each one's layout (its
+            map over its whole region); ``patch`` is then their unfolded union
+            (:class:`ff3d.coverage.facing.UnionPatch`) and ``region`` all of theirs on it.
         cache: what :mod:`ff3d.coverage.coat` builds once per layout (the refined surface).
     """
 
@@ -240,6 +252,7 @@ class CoverageLayout:
     layers: tuple[Layer, ...]
     passes: int
     extent: FloatArray
+    parts: tuple[CoverageLayout, ...] = ()
     cache: dict[Any, Any] = field(default_factory=dict)
 
 
@@ -256,6 +269,8 @@ class CoveragePath:
         corners: ``(N,)`` the vertices where legs begin and end.
         legs: ``(first vertex, last vertex, label)`` of every leg in order.
         layout: what it was made from.
+        normals: ``(M, 3)`` the surface's outward normals there (None: ``-directions``,
+            the stream square on).
     """
 
     points: FloatArray
@@ -265,6 +280,7 @@ class CoveragePath:
     corners: NDArray[np.int64]
     legs: tuple[tuple[int, int, str], ...]
     layout: CoverageLayout
+    normals: FloatArray | None = None
 
 
 def _default_angle(region: Region) -> float:
@@ -289,7 +305,9 @@ def _default_angle(region: Region) -> float:
     return math.atan2(float(e[1]), float(e[0]))
 
 
-def _pass_angle(spec: CoverageSpec, patch: Patch, region: Region) -> float:
+def pass_angle(spec: CoverageSpec, patch: Patch, region: Region) -> float:
+    """The passes' angle in the patch (rad from its p axis): ``angle_rad``, ``direction``
+    projected at the region's centre, along/around a cylinder, or the region's long axis."""
     if spec.angle_rad is not None:
         return float(spec.angle_rad)
     if isinstance(spec.direction, str):
@@ -328,24 +346,61 @@ def generate(
         step_m: vertex spacing along curved passes (``path.spacing_m``).
     """
     patch, region = patch_and_region(spec, geometry, surface)
-    angle = _pass_angle(spec, patch, region)
+    layers = raster_layers(spec, patch, region, spacing, overspray)
+    start = (
+        np.asarray(spec.start, dtype=np.float64)
+        if spec.start is not None
+        else geometry.scene.robot.T_world_base[:3, 3]
+    )
+    return raster_path(
+        surface, patch, region, layers, spacing=spacing, overspray=overspray, start=start,
+        edge_pass=spec.edge_pass, step_m=step_m,
+    )  # fmt: skip
+
+
+def raster_layers(
+    spec: CoverageSpec,
+    patch: Patch,
+    region: Region,
+    spacing: float,
+    overspray: tuple[float, float],
+) -> list[Layer]:
+    """The raster (two for a crosshatch) of ``spec``'s passes over ``region``.
+
+    Raises:
+        SceneError: a raster with no pass on the surface.
+    """
+    angle = pass_angle(spec, patch, region)
     angles = [angle] + ([angle + math.pi / 2] if spec.pattern == "crosshatch" else [])
     layers = [raster_layer(region, patch.clip, a, spacing, overspray) for a in angles]
     for k, layer in enumerate(layers):
         if len(layer.lines) == 0:
             raise SceneError(SCENE_KEY, f"raster {k + 1} has no pass on the surface")
-    target = (
-        np.asarray(spec.start, dtype=np.float64)
-        if spec.start is not None
-        else geometry.scene.robot.T_world_base[:3, 3]
-    )
-    legs = _edge_legs(region, patch, target) if spec.edge_pass else []
+    return layers
+
+
+def raster_path(
+    surface: str,
+    patch: Patch,
+    region: Region,
+    layers: list[Layer],
+    *,
+    spacing: float,
+    overspray: tuple[float, float],
+    start: FloatArray,
+    edge_pass: bool,
+    step_m: float,
+) -> CoveragePath:
+    """The path over ``layers`` (each a snake from its corner nearest to where the path
+    is, the first from the one nearest to ``start``, world m), after an edge pass if
+    asked: the vertices on the surface and the layout the coat needs."""
+    legs = _edge_legs(region, patch, start) if edge_pass else []
     n_pass = 1
     for k, layer in enumerate(layers):
-        here = target if not legs else patch.to3d(legs[-1].pq[-1:])[0][0]
+        here = start if not legs else patch.to3d(legs[-1].pq[-1:])[0][0]
         more, n_pass = _layer_legs(layer, k, _nearest_order(layer, patch, here), n_pass)
         if legs:
-            legs.append(_Leg(np.stack([legs[-1].pq[-1], more[0].pq[0]]), False, "transit", k))
+            legs.append(_Leg(np.stack([legs[-1].pq[-1], more[0].pq[0]]), False, "transit", k, more[0].lean))  # fmt: skip
         legs += more
     layout = CoverageLayout(
         surface=surface,
@@ -368,6 +423,24 @@ def _densify(pq: FloatArray, step: float) -> FloatArray:
     return np.concatenate(out)
 
 
+def _stream_axes(layout: CoverageLayout, pq: FloatArray, N: FloatArray, layer: NDArray[np.int64], lean: FloatArray) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """``(M, 3)`` the planned stream at each vertex (into the surface of normals ``N``,
+    leaning ``lean`` (M,) towards its layer's +v) and ``(M, 3)`` the tool x axis (across
+    the passes of its layer's ``tool_angle``, or its own), vertex ``pq`` (M, 2) being of
+    layer ``layer`` (M,)."""
+    across = np.empty_like(N)
+    directions = -N
+    for k, lay in enumerate(layout.layers):
+        m = layer == k
+        t1, t2 = layout.patch.tangents(pq[m]) if m.any() else (np.zeros((0, 3)), np.zeros((0, 3)))  # fmt: skip
+        a = lay.angle if lay.tool_angle is None else lay.tool_angle
+        across[m] = -math.sin(a) * t1 + math.cos(a) * t2
+        v = -math.sin(lay.angle) * t1 + math.cos(lay.angle) * t2  # the layer's +v
+        lk = lean[m][:, None]
+        directions[m] = -np.cos(lk) * N[m] + np.sin(lk) * v
+    return np.asarray(directions), across
+
+
 def _assemble(legs: list[_Leg], layout: CoverageLayout, step_m: float) -> CoveragePath:
     """Join the legs into vertices (densified on curved patches), map them onto the
     surface and fill the points a mesh does not have (spray off there)."""
@@ -375,6 +448,7 @@ def _assemble(legs: list[_Leg], layout: CoverageLayout, step_m: float) -> Covera
     pieces: list[FloatArray] = []
     flags: list[NDArray[np.bool_]] = []
     layer_of: list[NDArray[np.int64]] = []
+    lean_of: list[FloatArray] = []
     spans: list[tuple[int, int]] = []
     labels: list[str] = []
     n = 0
@@ -390,6 +464,7 @@ def _assemble(legs: list[_Leg], layout: CoverageLayout, step_m: float) -> Covera
         pieces.append(pq)
         flags.append(np.full(len(pq), leg.spray))
         layer_of.append(np.full(len(pq), max(leg.layer, 0)))
+        lean_of.append(np.full(len(pq), leg.lean))
         n += len(pq)
         spans.append((first, n - 1))
         labels.append(leg.label)
@@ -406,25 +481,30 @@ def _assemble(legs: list[_Leg], layout: CoverageLayout, step_m: float) -> Covera
             P[~ok, a] = np.interp(idx[~ok], idx[ok], P[ok, a])
             N[~ok, a] = np.interp(idx[~ok], idx[ok], N[ok, a])
         N /= np.linalg.norm(N, axis=1, keepdims=True)
-    layers = np.concatenate(layer_of)
-    across = np.empty_like(P)
-    for k, layer in enumerate(layout.layers):
-        m = layers == k
-        t1, t2 = patch.tangents(pq[m]) if m.any() else (np.zeros((0, 3)), np.zeros((0, 3)))
-        s, c = math.sin(layer.angle), math.cos(layer.angle)
-        across[m] = -s * t1 + c * t2
+    directions, across = _stream_axes(layout, pq, N, np.concatenate(layer_of), np.concatenate(lean_of))  # fmt: skip
     extent = np.stack([pq.min(axis=0), pq.max(axis=0)])
     layout = dataclasses.replace(layout, extent=extent, cache={})
     corners = np.unique(np.array([i for span in spans for i in span], dtype=np.int64))
     return CoveragePath(
         points=P,
-        directions=-N,
+        directions=directions,
         across=across,
         spray=np.append(seg, False),
         corners=corners,
         legs=tuple((a, b, lab) for (a, b), lab in zip(spans, labels)),
         layout=layout,
+        normals=N,
     )
 
 
-__all__ = ["MAX_LINES", "CoverageLayout", "CoveragePath", "Layer", "generate", "raster_layer"]
+__all__ = [
+    "MAX_LINES",
+    "CoverageLayout",
+    "CoveragePath",
+    "Layer",
+    "generate",
+    "pass_angle",
+    "raster_layer",
+    "raster_layers",
+    "raster_path",
+]

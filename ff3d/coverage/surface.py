@@ -69,12 +69,24 @@ def _vertex_areas(V: FloatArray, F: NDArray[np.int64], share: FloatArray) -> Flo
     return out
 
 
+def _onto_polygon(P: FloatArray, pts: FloatArray) -> FloatArray:
+    """The points ``(n, 2)`` moved onto the nearest point of the polygon ``(m, 2)``'s boundary."""
+    a, b = P, np.roll(P, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("nmj,mj->nm", pts[:, None] - a[None], ab) / np.einsum("mj,mj->m", ab, ab), 0.0, 1.0)  # fmt: skip
+    near = a[None] + t[..., None] * ab[None]
+    k = np.argmin(np.linalg.norm(near - pts[:, None], axis=-1), axis=1)
+    return np.asarray(near[np.arange(len(pts)), k])
+
+
 def _grid_mesh(
-    layout: CoverageLayout, lo: FloatArray, hi: FloatArray, h: float
+    layout: CoverageLayout, lo: FloatArray, hi: FloatArray, h: float, to_the_edge: bool = False
 ) -> tuple[FloatArray, NDArray[np.int64]]:
     """A grid of equilateral triangles with sides ``h`` over ``[lo, hi]`` (base
     coordinates; every other row shifted by half a side), cut to the patch's face:
-    ``(uv (V, 2), faces (F, 3))``, counter-clockwise."""
+    ``(uv (V, 2), faces (F, 3))``, counter-clockwise. ``to_the_edge``: the triangles the
+    face's (convex) outline cuts are kept, their corners outside moved onto it, so that
+    the map covers the whole face (a face that is a target to its edges)."""
     dy = h * math.sqrt(3) / 2
     nx = max(1, math.ceil((hi[0] - lo[0]) / h)) + 1
     ny = max(1, math.ceil((hi[1] - lo[1]) / dy))
@@ -99,7 +111,11 @@ def _grid_mesh(
     clip = layout.patch.clip
     if clip is not None:
         inside = Region(polygons=(clip,), outline=(), area_m2=None).contains(uv)
-        faces = faces[inside[faces].all(axis=1)]
+        faces = faces[inside[faces].any(axis=1) if to_the_edge else inside[faces].all(axis=1)]
+        if to_the_edge:
+            out = np.unique(faces[~inside[faces]])
+            uv = uv.copy()
+            uv[out] = _onto_polygon(np.asarray(clip, dtype=np.float64), uv[out])
     used = np.unique(faces)
     remap = np.full(len(uv), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
@@ -159,18 +175,70 @@ def _map_key(layout: CoverageLayout, W: float, lo: FloatArray, hi: FloatArray) -
     return h.hexdigest()
 
 
-def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurface:
+def gridded(
+    V: FloatArray, F: NDArray[np.int64], N: FloatArray, uv: FloatArray, area: FloatArray,
+    weight: FloatArray, width_m: float,
+) -> RefinedSurface:  # fmt: skip
+    """A refined surface of these vertices (shapes as :class:`RefinedSurface`'s), with
+    its uniform grid of cells an eighth of the spray width."""
+    edges = np.concatenate(
+        [V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 1]], V[F[:, 0]] - V[F[:, 2]]]
+    )
+    cell = 0.125 * width_m
+    origin = V.min(axis=0) - 1e-9
+    dims = np.floor((V.max(axis=0) - origin) / cell).astype(np.int64) + 1
+    ijk = np.floor((V - origin) / cell).astype(np.int64)
+    cid = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    items = np.argsort(cid, kind="stable").astype(np.int64)
+    start = np.searchsorted(cid[items], np.arange(int(np.prod(dims)) + 1)).astype(np.int64)
+    return RefinedSurface(
+        vertices=V, faces=F, normals=N, uv=uv, area=area, weight=weight,
+        in_region=weight > 0, edge_m=float(np.linalg.norm(edges, axis=1).max()),
+        cell=cell, origin=origin, dims=dims, start=start, items=items,
+    )  # fmt: skip
+
+
+def _union_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurface:
+    """The maps of a target's parts in one (each part's uv moved to its place unfolded),
+    each over its whole face to its edges."""
+    maps = [refined_surface(part, spray, to_the_edge=True) for part in layout.parts]
+    offsets = layout.patch.offsets
+    first = np.cumsum([0] + [len(m.vertices) for m in maps])
+    if first[-1] > MAX_VERTICES:
+        raise SceneError(
+            "spray.width_m",
+            f"the coat's map of this target needs {first[-1]} vertices (at most {MAX_VERTICES})",
+        )
+    return gridded(
+        np.concatenate([m.vertices for m in maps]),
+        np.concatenate([m.faces + first[k] for k, m in enumerate(maps)]),
+        np.concatenate([m.normals for m in maps]),
+        np.concatenate([m.uv + offsets[k] for k, m in enumerate(maps)]),
+        np.concatenate([m.area for m in maps]),
+        np.concatenate([m.weight for m in maps]),
+        spray.width_m,
+    )
+
+
+def refined_surface(
+    layout: CoverageLayout, spray: SprayConfig, *, to_the_edge: bool = False
+) -> RefinedSurface:
     """The work surface around the path (its extent and a spray width more each way,
     rounded out to half widths), triangulated with edges at most a tenth of the spray
-    width (cached per layout, and across layouts of the same region and bounds)."""
+    width (cached per layout, and across layouts of the same region and bounds). A
+    target of several parts gets their maps in one, each over its whole region and, on
+    a flat face, to its edges (``to_the_edge``: :func:`_grid_mesh`)."""
     W = spray.width_m
-    key = ("refined", W)
+    key = ("refined", W, to_the_edge) if to_the_edge else ("refined", W)
     if key in layout.cache:
+        return layout.cache[key]
+    if layout.parts:
+        layout.cache[key] = _union_surface(layout, spray)
         return layout.cache[key]
     half = 0.5 * W
     lo = np.floor((layout.extent[0] - W) / half) * half
     hi = np.ceil((layout.extent[1] + W) / half) * half
-    mk = _map_key(layout, W, lo, hi)
+    mk = _map_key(layout, W, lo, hi) + ("+edge" if to_the_edge else "")
     with _MAPS_LOCK:
         if mk in _MAPS:
             _MAPS.move_to_end(mk)
@@ -180,26 +248,12 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
         V, F, N, in_face = _mesh_refined(layout, lo, hi, REFINE * W)
         uv = layout.patch.to2d(V)
     else:
-        uv, F = _grid_mesh(layout, lo, hi, REFINE * W)
+        uv, F = _grid_mesh(layout, lo, hi, REFINE * W, to_the_edge)
         V, N, _ = layout.patch.to3d(uv)
         in_face = layout.region.share(uv, F)
     area = _vertex_areas(V, F, np.ones(len(F)))
     weight = _vertex_areas(V, F, in_face)
-    edges = np.concatenate(
-        [V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 1]], V[F[:, 0]] - V[F[:, 2]]]
-    )
-    cell = 0.125 * W
-    origin = V.min(axis=0) - 1e-9
-    dims = np.floor((V.max(axis=0) - origin) / cell).astype(np.int64) + 1
-    ijk = np.floor((V - origin) / cell).astype(np.int64)
-    cid = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-    items = np.argsort(cid, kind="stable").astype(np.int64)
-    start = np.searchsorted(cid[items], np.arange(int(np.prod(dims)) + 1)).astype(np.int64)
-    surface = RefinedSurface(
-        vertices=V, faces=F.astype(np.int64), normals=N, uv=uv, area=area, weight=weight,
-        in_region=weight > 0, edge_m=float(np.linalg.norm(edges, axis=1).max()),
-        cell=cell, origin=origin, dims=dims, start=start, items=items,
-    )  # fmt: skip
+    surface = gridded(V, F.astype(np.int64), N, uv, area, weight, W)
     layout.cache[key] = surface
     with _MAPS_LOCK:
         _MAPS[mk] = surface
@@ -208,4 +262,4 @@ def refined_surface(layout: CoverageLayout, spray: SprayConfig) -> RefinedSurfac
     return surface
 
 
-__all__ = ["MAX_VERTICES", "REFINE", "RefinedSurface", "refined_surface"]
+__all__ = ["MAX_VERTICES", "REFINE", "RefinedSurface", "gridded", "refined_surface"]

@@ -11,7 +11,8 @@ Each obstacle keeps its own BVH in its local frame. Cx is invariant under rigid 
 so a query moves the foci into the obstacle's frame: moving an obstacle (dragging it in
 the app) changes one 4x4 pose and rebuilds nothing. A branch-and-bound walk of the
 BVH, with the lower bound ``dist(A, box) + dist(B, box)``, finds the exact global
-minimum over all obstacles while visiting O(log n) nodes.
+minimum over all obstacles while visiting O(log n) nodes. The compiled query is
+:mod:`ff3d.geometry.focal`'s; this module builds what it searches.
 
 An obstacle may instead be a point cloud (:mod:`ff3d.geometry.cloud`): an
 :class:`ObstacleSet` holds meshes and clouds side by side, and the query takes the
@@ -30,11 +31,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ff3d._compile import key_on_sources
 from ff3d.errors import MeshError
-from ff3d.geometry.cloud import (
-    CloudIndex,
-    cloud_hinted_nb,
-    cloud_min_focal_sum_nb,
-    concat_clouds,
+from ff3d.geometry.cloud import CloudIndex, concat_clouds
+from ff3d.geometry.focal import (
+    MAX_CULLED_TRIANGLES,
+    STACK_SIZE,
+    focal_work,
+    min_focal_sum_nb,
+    triangle_normals_nb,
 )
 from ff3d.geometry.transforms import FloatArray
 
@@ -42,13 +45,6 @@ key_on_sources(__file__)  # this module's kernels are keyed on every kernel sour
 
 #: Triangles per BVH leaf (2: a box face, or any quad, is one leaf with a tight box).
 LEAF_SIZE = 2
-#: Maximum BVH depth the query stack allows for (the builder stays far below it).
-MAX_DEPTH = 96
-#: Scratch the query needs: the traversal stack, then the obstacle order.
-STACK_SIZE = 2 * MAX_DEPTH + 8
-#: The most triangles a convex obstacle may have for the min-Cx query to test its
-#: triangles one by one, those facing a focus only, instead of walking its BVH.
-MAX_CULLED_TRIANGLES = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +63,7 @@ class MeshBVH:
         node_count: ``(m,)`` triangles in a leaf, 0 for inner nodes.
         convex: the mesh is a closed convex solid with outward faces and at most
             :data:`MAX_CULLED_TRIANGLES` triangles (a box, a wedge): the min-Cx query
-            then tests only the triangles that face a focus (:func:`min_focal_sum_nb`).
+            then tests only the triangles that face a focus (:mod:`ff3d.geometry.focal`).
     """
 
     triangles: FloatArray
@@ -196,351 +192,6 @@ def _build_nb(tris, order, box, first, count, leaf_size):  # pragma: no cover
     return n_nodes
 
 
-@nb.njit(cache=True)
-def _box_bound(A, B, box, best):  # pragma: no cover - compiled
-    """dist(A, box) + dist(B, box) for a ``(lo, hi)`` row: a lower bound of
-    ``|p - A| + |p - B|`` over anything inside the box; ``inf`` as soon as it is clear
-    that it reaches ``best`` (each term alone does, judged on squares: no square root)."""
-    da = 0.0
-    db = 0.0
-    for a in range(3):
-        lo, hi = box[a], box[3 + a]
-        x = A[a]
-        if x < lo:
-            da += (lo - x) * (lo - x)
-        elif x > hi:
-            da += (x - hi) * (x - hi)
-        y = B[a]
-        if y < lo:
-            db += (lo - y) * (lo - y)
-        elif y > hi:
-            db += (y - hi) * (y - hi)
-    b2 = best * best
-    if da >= b2 or db >= b2:
-        return math.inf
-    return math.sqrt(da) + math.sqrt(db)
-
-
-@nb.njit(cache=True)
-def _edge_min(u, w, A, B, best):  # pragma: no cover - compiled
-    """min over the segment u-w of |p-A| + |p-B| if it is below ``best``:
-    ``(value, px, py, pz)``, value ``inf`` when it cannot beat ``best``."""
-    ex, ey, ez = w[0] - u[0], w[1] - u[1], w[2] - u[2]
-    ell = math.sqrt(ex * ex + ey * ey + ez * ez)
-    px, py, pz = u[0], u[1], u[2]
-    if ell > 1e-300:
-        ex, ey, ez = ex / ell, ey / ell, ez / ell
-        ax, ay, az = A[0] - u[0], A[1] - u[1], A[2] - u[2]
-        bx, by, bz = B[0] - u[0], B[1] - u[1], B[2] - u[2]
-        sa = ax * ex + ay * ey + az * ez
-        sb = bx * ex + by * ey + bz * ez
-        ra = math.sqrt(max(0.0, ax * ax + ay * ay + az * az - sa * sa))
-        rb = math.sqrt(max(0.0, bx * bx + by * by + bz * bz - sb * sb))
-        # unfold A and B to opposite sides of the line: the straight line between them
-        # is the minimum over the whole line, a lower bound for the segment
-        if (sb - sa) * (sb - sa) + (ra + rb) * (ra + rb) >= best * best:
-            return math.inf, px, py, pz
-        if ra + rb > 0.0:
-            t = sa + (sb - sa) * ra / (ra + rb)  # where that line crosses the axis
-        else:
-            t = 0.5 * (sa + sb)
-        t = min(ell, max(0.0, t))
-        px, py, pz = u[0] + t * ex, u[1] + t * ey, u[2] + t * ez
-    da = math.sqrt(
-        (px - A[0]) * (px - A[0]) + (py - A[1]) * (py - A[1]) + (pz - A[2]) * (pz - A[2])
-    )
-    db = math.sqrt(
-        (px - B[0]) * (px - B[0]) + (py - B[1]) * (py - B[1]) + (pz - B[2]) * (pz - B[2])
-    )
-    return da + db, px, py, pz
-
-
-@nb.njit(cache=True)
-def _in_triangle(px, py, pz, v0, e1x, e1y, e1z, e2x, e2y, e2z):  # pragma: no cover
-    """Barycentric test of a point in the triangle's plane."""
-    wx, wy, wz = px - v0[0], py - v0[1], pz - v0[2]
-    d00 = e1x * e1x + e1y * e1y + e1z * e1z
-    d01 = e1x * e2x + e1y * e2y + e1z * e2z
-    d11 = e2x * e2x + e2y * e2y + e2z * e2z
-    d20 = wx * e1x + wy * e1y + wz * e1z
-    d21 = wx * e2x + wy * e2y + wz * e2z
-    den = d00 * d11 - d01 * d01
-    if not den > 0.0:  # a sliver (zero area to double precision) has no inside; its
-        return False  # edges, measured apart, give its minimum
-    bv = (d11 * d20 - d01 * d21) / den
-    bw = (d00 * d21 - d01 * d20) / den
-    return bv >= 0.0 and bw >= 0.0 and bv + bw <= 1.0
-
-
-@nb.njit(cache=True)
-def triangle_min_bounded_nb(tri, A, B, best, out):  # pragma: no cover - compiled
-    """Exact min over triangle ``tri`` (3, 3) of |p-A| + |p-B| when it is below ``best``
-    (the point into ``out``); ``inf`` when the triangle cannot beat ``best``.
-
-    The minimum over the triangle's plane (the mirror point, or |AB| when A and B are on
-    either side) bounds the triangle from below, and each edge line's minimum bounds that
-    edge: most triangles of a query are settled by one square root.
-    """
-    v0, v1, v2 = tri[0], tri[1], tri[2]
-    e1x, e1y, e1z = v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]
-    e2x, e2y, e2z = v2[0] - v0[0], v2[1] - v0[1], v2[2] - v0[2]
-    nx = e1y * e2z - e1z * e2y
-    ny = e1z * e2x - e1x * e2z
-    nz = e1x * e2y - e1y * e2x
-    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-    if nn > 1e-300:
-        nx, ny, nz = nx / nn, ny / nn, nz / nn
-        ha = (A[0] - v0[0]) * nx + (A[1] - v0[1]) * ny + (A[2] - v0[2]) * nz
-        hb = (B[0] - v0[0]) * nx + (B[1] - v0[1]) * ny + (B[2] - v0[2]) * nz
-        if ha == 0.0 and hb == 0.0:
-            # both foci in the plane: |AB| wherever the segment AB meets the triangle; an
-            # endpoint inside is checked here, a crossing of an edge by the edges below
-            dab = math.sqrt((A[0] - B[0]) ** 2 + (A[1] - B[1]) ** 2 + (A[2] - B[2]) ** 2)
-            if dab >= best:
-                return math.inf
-            if _in_triangle(A[0], A[1], A[2], v0, e1x, e1y, e1z, e2x, e2y, e2z):
-                out[0], out[1], out[2] = A[0], A[1], A[2]
-                return dab
-            if _in_triangle(B[0], B[1], B[2], v0, e1x, e1y, e1z, e2x, e2y, e2z):
-                out[0], out[1], out[2] = B[0], B[1], B[2]
-                return dab
-        else:
-            if ha * hb <= 0.0:
-                s = ha / (ha - hb)  # AB crosses the plane: the global minimum |AB|
-                bx, by, bz = B[0], B[1], B[2]
-            else:
-                # mirror B through the plane; the line A -> B' crosses it at the minimum
-                bx, by, bz = B[0] - 2 * hb * nx, B[1] - 2 * hb * ny, B[2] - 2 * hb * nz
-                s = ha / (ha + hb)
-            plane = math.sqrt((bx - A[0]) ** 2 + (by - A[1]) ** 2 + (bz - A[2]) ** 2)
-            if plane >= best:
-                return math.inf  # not even the whole plane beats the best so far
-            px = A[0] + s * (bx - A[0])
-            py = A[1] + s * (by - A[1])
-            pz = A[2] + s * (bz - A[2])
-            if _in_triangle(px, py, pz, v0, e1x, e1y, e1z, e2x, e2y, e2z):
-                out[0], out[1], out[2] = px, py, pz
-                return plane
-    # the plane's minimum is outside the triangle: by convexity it lies on an edge
-    val, bx, by, bz = _edge_min(v0, v1, A, B, best)
-    if val < best:
-        best = val
-    v, px, py, pz = _edge_min(v1, v2, A, B, best)
-    if v < val:
-        val, bx, by, bz = v, px, py, pz
-        best = min(best, v)
-    v, px, py, pz = _edge_min(v2, v0, A, B, best)
-    if v < val:
-        val, bx, by, bz = v, px, py, pz
-    if val < math.inf:
-        out[0], out[1], out[2] = bx, by, bz
-    return val
-
-
-@nb.njit(cache=True)
-def triangle_min_nb(tri, A, B, out):  # pragma: no cover - compiled
-    """Exact min over triangle ``tri`` (3, 3) of |p-A| + |p-B|; the point into ``out``."""
-    return triangle_min_bounded_nb(tri, A, B, math.inf, out)
-
-
-@nb.njit(cache=True)
-def _transform_point(T, p, out):  # pragma: no cover - compiled
-    """``out = T p`` for a rigid (4, 4) ``T`` and a point ``p`` (3,)."""
-    for r in range(3):
-        out[r] = T[r, 0] * p[0] + T[r, 1] * p[1] + T[r, 2] * p[2] + T[r, 3]
-
-
-@nb.njit(cache=True, inline="always")
-def _hinted_start(
-    A, B, Ts_obs_world, active, tri_offset, tris, hint_obs, hint_tri, best_local
-):  # pragma: no cover - compiled
-    """The hinted triangle's value (its point, local, into ``best_local``) as the starting
-    bound: ``(value, obstacle, triangle)``, ``(inf, -1, -1)`` without a valid hint."""
-    if (
-        hint_obs >= 0
-        and hint_obs < Ts_obs_world.shape[0]
-        and active[hint_obs]
-        and hint_tri >= tri_offset[hint_obs]
-        and hint_tri < tris.shape[0]
-    ):
-        la = np.empty(3)
-        lb = np.empty(3)
-        _transform_point(Ts_obs_world[hint_obs], A, la)
-        _transform_point(Ts_obs_world[hint_obs], B, lb)
-        return triangle_min_nb(tris[hint_tri], la, lb, best_local), hint_obs, hint_tri
-    return math.inf, -1, -1
-
-
-@nb.njit(cache=True, inline="always")
-def _obstacles_by_bound(
-    A, B, Ts_obs_world, active, root, node_box, best, order, bounds, local
-):  # pragma: no cover - compiled
-    """The active obstacles whose root box may beat ``best``, nearest first by that bound
-    (insertion sort; a handful of obstacles): their indices into ``order``, bounds into
-    ``bounds``, the foci in each one's frame into ``local`` (n, 2, 3). Returns how many."""
-    n_vis = 0
-    for o in range(Ts_obs_world.shape[0]):
-        if not active[o]:
-            continue
-        _transform_point(Ts_obs_world[o], A, local[o, 0])
-        _transform_point(Ts_obs_world[o], B, local[o, 1])
-        bnd = _box_bound(local[o, 0], local[o, 1], node_box[root[o]], best)
-        if bnd >= best:
-            continue
-        j = n_vis
-        while j > 0 and bounds[j - 1] > bnd:
-            order[j] = order[j - 1]
-            bounds[j] = bounds[j - 1]
-            j -= 1
-        order[j] = o
-        bounds[j] = bnd
-        n_vis += 1
-    return n_vis
-
-
-@nb.njit(cache=True)
-def _convex_min(tris, t0, t1, A, B, best, out):  # pragma: no cover - compiled
-    """The min of |p-A| + |p-B| over the triangles ``t0:t1`` of a closed convex solid with
-    outward faces, if below ``best``: ``(value, triangle)`` (the point into ``out``), or
-    ``(inf, -1)``.
-
-    Only the triangles that have a focus strictly in front of their plane are tested.
-    That is exact: |p-A| + |p-B| is convex, so at its minimum p* over the solid (when the
-    segment AB misses it) minus its gradient g = (A-p*)/|A-p*| + (B-p*)/|B-p*| lies in
-    the cone of the outward normals n_i of the faces at p*, g = sum l_i n_i with l_i >= 0;
-    if every such face had both foci on or behind it, each g.n_i would be <= 0, so
-    g.g = sum l_i g.n_i <= 0 and g = 0, which only a point of the segment AB gives. So
-    p* is on a face with a focus in front. When AB meets the solid, it leaves through a
-    face that the outer focus is in front of, where the minimum |AB| is reached. With
-    both foci inside (nothing in front) every triangle is tested.
-    """
-    best_t = -1
-    value = math.inf
-    px = py = pz = math.nan
-    for cull in (True, False):
-        tested = 0
-        for t in range(t0, t1):
-            if cull:
-                v0, v1, v2 = tris[t, 0], tris[t, 1], tris[t, 2]
-                e1x, e1y, e1z = v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]
-                e2x, e2y, e2z = v2[0] - v0[0], v2[1] - v0[1], v2[2] - v0[2]
-                nx = e1y * e2z - e1z * e2y
-                ny = e1z * e2x - e1x * e2z
-                nz = e1x * e2y - e1y * e2x
-                ha = (A[0] - v0[0]) * nx + (A[1] - v0[1]) * ny + (A[2] - v0[2]) * nz
-                hb = (B[0] - v0[0]) * nx + (B[1] - v0[1]) * ny + (B[2] - v0[2]) * nz
-                if ha <= 0.0 and hb <= 0.0:
-                    continue
-            tested += 1
-            val = triangle_min_bounded_nb(tris[t], A, B, best, out)
-            if val < value:
-                value, best_t = val, t
-                px, py, pz = out[0], out[1], out[2]
-                best = min(best, val)
-        if tested:  # else both foci are inside the solid (or on it): every triangle
-            break
-    out[0], out[1], out[2] = px, py, pz
-    return value, best_t
-
-
-@nb.njit(cache=True, inline="always")
-def min_focal_sum_nb(A, B, obstacles, hint_obs, hint_tri, stack, out_point):  # pragma: no cover
-    """Exact min over every active obstacle of |p-A| + |p-B| (world foci A, B); over a
-    cloud, of its points' values (:func:`ff3d.geometry.cloud.point_value_nb`: the cloud
-    inflated by its margin).
-
-    ``obstacles`` is :meth:`ObstacleSet.kernel_args`. ``hint_obs``/``hint_tri`` (or -1)
-    name a triangle (or a cloud point, ``-2 - point``) evaluated first (the previous
-    step's best, say): its value starts the bound, so the walk prunes from the top; the
-    result does not depend on it. ``stack`` is int64 scratch of :data:`STACK_SIZE` + the
-    number of obstacles. Returns ``(value, obstacle, element)``, the minimising point
-    (world) into ``out_point``; ``element`` indexes the concatenated ``tris``, or is
-    ``-2 - point`` for a cloud's point (an index into the concatenated points). ``(inf,
-    -1, -1)`` when there is no active obstacle.
-    Inlined where it is called (the step loop calls it for every field), and it passes
-    plain arrays to its own helpers: a tuple of arrays passed on costs a reference count
-    per array.
-    """
-    Ts_obs_world, Ts_world_obs, active, root, tri_offset, tris, node_box, node_first, node_count = (
-        obstacles[:9]
-    )
-    convex = obstacles[9]
-    n_obs = Ts_obs_world.shape[0]
-    pt = np.empty(3)
-    best_local = np.zeros(3)
-    best, best_obs, best_tri = _hinted_start(
-        A, B, Ts_obs_world, active, tri_offset, tris, hint_obs, hint_tri, best_local
-    )
-    order = stack[STACK_SIZE:]  # the tail of the scratch; the head is the BVH stack
-    bounds = np.empty(n_obs)
-    local = np.empty((n_obs, 2, 3))
-    n_vis = _obstacles_by_bound(
-        A, B, Ts_obs_world, active, root, node_box, best, order, bounds, local
-    )
-    for oi in range(n_vis):
-        o = order[oi]
-        if bounds[oi] >= best:
-            continue
-        la = local[o, 0]
-        lb = local[o, 1]
-        if convex[o]:
-            t1 = tri_offset[o + 1] if o + 1 < n_obs else tris.shape[0]
-            val, t = _convex_min(tris, tri_offset[o], t1, la, lb, best, pt)
-            if val < best:  # its triangles facing a focus, one by one: no BVH walk
-                best, best_obs, best_tri = val, o, t
-                best_local[:] = pt
-            continue
-        # branch and bound down this obstacle's BVH, the nearer child first
-        stack[0] = root[o]
-        sp = 1
-        while sp > 0:
-            sp -= 1
-            node = stack[sp]
-            c = node_count[node]
-            if c > 0:
-                s = node_first[node] + tri_offset[o]
-                for t in range(s, s + c):
-                    val = triangle_min_bounded_nb(tris[t], la, lb, best, pt)
-                    if val < best:
-                        best = val
-                        best_obs = o
-                        best_tri = t
-                        best_local[0], best_local[1], best_local[2] = pt[0], pt[1], pt[2]
-                continue
-            l_node = node_first[node]
-            bl = _box_bound(la, lb, node_box[l_node], best)
-            br = _box_bound(la, lb, node_box[l_node + 1], best)
-            # push the farther child first so that the nearer one is expanded first
-            if bl <= br:
-                if br < best:
-                    stack[sp] = l_node + 1
-                    sp += 1
-                if bl < best:
-                    stack[sp] = l_node
-                    sp += 1
-            else:
-                if bl < best:
-                    stack[sp] = l_node
-                    sp += 1
-                if br < best:
-                    stack[sp] = l_node + 1
-                    sp += 1
-    if obstacles[13].shape[0] > 0:  # the clouds' points (none: a mesh-only set)
-        clouds = obstacles[10:]
-        best, best_obs, best_tri = cloud_hinted_nb(
-            A, B, Ts_obs_world, active, clouds, hint_obs, hint_tri, best, best_obs, best_tri,
-            best_local,
-        )  # fmt: skip
-        best, best_obs, best_tri = cloud_min_focal_sum_nb(
-            A, B, Ts_obs_world, active, clouds, best, best_obs, best_tri, best_local, stack
-        )
-    if best_obs >= 0:
-        _transform_point(Ts_world_obs[best_obs], best_local, out_point)
-    else:
-        out_point[0] = out_point[1] = out_point[2] = math.nan
-    return best, best_obs, best_tri
-
-
 @dataclass(frozen=True, eq=False)
 class ObstacleSet:
     """Every obstacle's BVH concatenated for the compiled queries, plus their poses.
@@ -560,6 +211,7 @@ class ObstacleSet:
     root: NDArray[np.int64]
     tri_offset: NDArray[np.int64]
     tris: FloatArray
+    tri_normal: FloatArray  # (n_tris, 4) focal.triangle_normals_nb of tris
     node_box: FloatArray
     node_first: NDArray[np.int64]
     node_count: NDArray[np.int64]
@@ -593,6 +245,7 @@ class ObstacleSet:
                 else np.zeros(shape, dtype=dtype)
             )
 
+        tris = cat([b.triangles for b in meshes], (0, 3, 3))
         return ObstacleSet(
             names=tuple(names),
             bvhs=tuple(bvhs),
@@ -603,12 +256,13 @@ class ObstacleSet:
             active=np.ones(len(bvhs), dtype=np.bool_),
             root=np.array(roots, dtype=np.int64),
             tri_offset=np.array(offsets, dtype=np.int64),
-            tris=cat([b.triangles for b in meshes], (0, 3, 3)),
+            tris=tris,
             node_box=cat([b.node_box for b in meshes], (0, 6)),
             node_first=cat(firsts, (0,), np.int64),
             node_count=cat([b.node_count for b in meshes], (0,), np.int64),
             convex=np.array([b.convex for b in meshes], dtype=np.bool_),
             clouds=concat_clouds(parts),
+            tri_normal=triangle_normals_nb(tris),
         )
 
     def __len__(self) -> int:
@@ -634,10 +288,11 @@ class ObstacleSet:
         return _replace(self, active=np.asarray(active, dtype=np.bool_).reshape(len(self)).copy())
 
     def kernel_args(self) -> tuple:
-        """The obstacles for the compiled queries (:func:`min_focal_sum_nb`):
+        """The obstacles for the compiled queries (:mod:`ff3d.geometry.focal`):
         ``(Ts_obs_world, Ts_world_obs, active, root, tri_offset, tris, node_box,
-        node_first, node_count, convex)`` and the clouds' eight arrays
-        (:func:`ff3d.geometry.cloud.concat_clouds`)."""
+        node_first, node_count, convex)``, the clouds' eight arrays
+        (:func:`ff3d.geometry.cloud.concat_clouds`), then the triangles' unit normals
+        (:func:`ff3d.geometry.focal.triangle_normals_nb`)."""
         return (
             self.Ts_obs_world,
             self.Ts_world_obs,
@@ -650,11 +305,18 @@ class ObstacleSet:
             self.node_count,
             self.convex,
             *self.clouds,
+            self.tri_normal,
         )
 
     def scratch(self) -> NDArray[np.int64]:
-        """A scratch buffer for :func:`min_focal_sum_nb` (one per thread)."""
+        """The int64 scratch of :func:`~ff3d.geometry.focal.min_focal_sum_nb` (one per
+        thread)."""
         return np.empty(STACK_SIZE + len(self), dtype=np.int64)
+
+    def work(self) -> FloatArray:
+        """The float64 scratch of :func:`~ff3d.geometry.focal.min_focal_sum_work_nb`
+        (one per thread)."""
+        return focal_work(len(self))
 
     def world_triangles(self, obstacle: int) -> FloatArray:
         """``(n, 3, 3)`` triangles of one obstacle in the world frame."""

@@ -5,19 +5,25 @@ homogeneous matrices, rotation vectors ``(..., 3)`` (axis times angle, rad), qua
 ``(..., 4)`` in ``wxyz`` order, twists ``(..., 6)`` as ``(v, w)``. ``T_a_b`` is the pose of
 frame b in frame a. Batched functions take any leading shape.
 
-The batched functions lean on scipy's :class:`~scipy.spatial.transform.Rotation`; the
-``*_nb`` functions are scalar numba versions for the compiled kernels, tested against
+The batched functions lean on scipy's :class:`~scipy.spatial.transform.Rotation`, imported
+on first use (scipy.spatial brings its KD-trees, hulls and sparse matrices: a fifth of a
+second of a command's start); the three conversions every plan makes (roll-pitch-yaw and
+quaternions to matrices, a matrix to a quaternion) are written out here with scipy's own
+arithmetic, in its order, so they equal its results bit for bit (the tests compare them).
+The ``*_nb`` functions are scalar numba versions for the compiled kernels, tested against
 the batched ones.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.extending import intrinsic
 from numpy.typing import ArrayLike
-from scipy.spatial.transform import Rotation, Slerp
 
 from ff3d._compile import key_on_sources
 
@@ -49,14 +55,22 @@ def skew(w: ArrayLike) -> FloatArray:
     return out
 
 
-def _rotations(R: FloatArray) -> Rotation:
-    return Rotation.from_matrix(R.reshape(-1, 3, 3))
+def _rotation_class() -> Any:
+    """scipy's ``Rotation``, imported when first needed (see the module's docstring)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
+def _rotations(R: FloatArray) -> Any:
+    return _rotation_class().from_matrix(R.reshape(-1, 3, 3))
 
 
 def so3_exp(w: ArrayLike) -> FloatArray:
     """Rotation matrices ``(..., 3, 3)`` from rotation vectors ``(..., 3)`` (rad)."""
     w = _as_float(w, (3,), "w")
-    return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(*w.shape[:-1], 3, 3)
+    R = _rotation_class().from_rotvec(w.reshape(-1, 3)).as_matrix()
+    return R.reshape(*w.shape[:-1], 3, 3)
 
 
 def so3_log(R: ArrayLike) -> FloatArray:
@@ -68,7 +82,12 @@ def so3_log(R: ArrayLike) -> FloatArray:
 def quat_from_matrix(R: ArrayLike) -> FloatArray:
     """Unit quaternions ``(..., 4)``, ``wxyz``, with ``w >= 0``."""
     R = _as_float(R, (3, 3), "R")
-    q = _rotations(R).as_quat(canonical=True)  # xyzw
+    M = R.reshape(-1, 3, 3)
+    G = M @ np.swapaxes(M, -1, -2)
+    if len(M) and np.abs(G - np.eye(3)).max() <= 1e-13 and np.linalg.det(M).min() > 0:
+        q = _canonical(_quat_of_orthogonal(M))  # xyzw
+    else:  # scipy's own check (its error), or its nearest rotation of a matrix that is none
+        q = _rotations(R).as_quat(canonical=True)
     return np.roll(q, 1, axis=-1).reshape(*R.shape[:-2], 4)
 
 
@@ -76,13 +95,95 @@ def matrix_from_quat(q: ArrayLike) -> FloatArray:
     """Rotation matrices from quaternions ``(..., 4)`` in ``wxyz`` order (normalised here)."""
     q = _as_float(q, (4,), "q")
     xyzw = np.roll(q.reshape(-1, 4), -1, axis=-1)
-    return Rotation.from_quat(xyzw).as_matrix().reshape(*q.shape[:-1], 3, 3)
+    if len(xyzw) == 0 or not np.all(_norm4(xyzw) > 0):  # scipy's error for a zero norm
+        return _rotation_class().from_quat(xyzw).as_matrix().reshape(*q.shape[:-1], 3, 3)
+    return _matrix_of_quat(xyzw / _norm4(xyzw)[:, None]).reshape(*q.shape[:-1], 3, 3)
 
 
 def matrix_from_rpy(rpy: ArrayLike) -> FloatArray:
     """URDF roll-pitch-yaw (fixed axes x, y, z; ``R = Rz(yaw) Ry(pitch) Rx(roll)``)."""
     rpy = _as_float(rpy, (3,), "rpy")
-    return Rotation.from_euler("xyz", rpy.reshape(-1, 3)).as_matrix().reshape(*rpy.shape[:-1], 3, 3)
+    a = rpy.reshape(-1, 3)
+    # scipy's from_euler("xyz"): one quaternion per axis, composed on the left in turn
+    q = _axis_quat(a[:, 0], 0)
+    q = _compose_quat(_axis_quat(a[:, 1], 1), q)
+    q = _compose_quat(_axis_quat(a[:, 2], 2), q)
+    return _matrix_of_quat(q).reshape(*rpy.shape[:-1], 3, 3)
+
+
+# scipy's Rotation arithmetic (quaternions xyzw, shape (N, 4)), operation for operation
+
+
+def _norm4(q: FloatArray) -> FloatArray:
+    return np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])
+
+
+def _axis_quat(angle: FloatArray, axis: int) -> FloatArray:
+    """The rotation by ``angle`` (N,) about one axis; sine and cosine from the C library
+    (as scipy's compiled code calls them, one value at a time)."""
+    q = np.zeros((len(angle), 4))
+    half = (angle / 2.0).tolist()
+    q[:, axis] = [math.sin(h) for h in half]
+    q[:, 3] = [math.cos(h) for h in half]
+    return q
+
+
+def _compose_quat(p: FloatArray, q: FloatArray) -> FloatArray:
+    c0 = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
+    c1 = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
+    c2 = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    r = np.empty_like(p)
+    r[:, 0] = p[:, 3] * q[:, 0] + q[:, 3] * p[:, 0] + c0
+    r[:, 1] = p[:, 3] * q[:, 1] + q[:, 3] * p[:, 1] + c1
+    r[:, 2] = p[:, 3] * q[:, 2] + q[:, 3] * p[:, 2] + c2
+    r[:, 3] = p[:, 3] * q[:, 3] - p[:, 0] * q[:, 0] - p[:, 1] * q[:, 1] - p[:, 2] * q[:, 2]
+    return r
+
+
+def _matrix_of_quat(q: FloatArray) -> FloatArray:
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    M = np.empty((len(q), 3, 3))
+    M[:, 0, 0] = x2 - y2 - z2 + w2
+    M[:, 1, 0] = 2 * (xy + zw)
+    M[:, 2, 0] = 2 * (xz - yw)
+    M[:, 0, 1] = 2 * (xy - zw)
+    M[:, 1, 1] = -x2 + y2 - z2 + w2
+    M[:, 2, 1] = 2 * (yz + xw)
+    M[:, 0, 2] = 2 * (xz + yw)
+    M[:, 1, 2] = 2 * (yz - xw)
+    M[:, 2, 2] = -x2 - y2 + z2 + w2
+    return M
+
+
+def _quat_of_orthogonal(M: FloatArray) -> FloatArray:
+    """The unit quaternions of rotation matrices (N, 3, 3): the largest of the diagonal
+    and the trace picks the formula (the first of equals)."""
+    trace = M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2]
+    choice = np.argmax(np.stack([M[:, 0, 0], M[:, 1, 1], M[:, 2, 2], trace], axis=1), axis=1)
+    q = np.empty((len(M), 4))
+    for n, c in enumerate(choice.tolist()):
+        m = M[n]
+        if c == 3:
+            q[n] = (m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1 + trace[n])
+            continue
+        i, j, k = c, (c + 1) % 3, (c + 2) % 3
+        q[n, i] = 1 - trace[n] + 2 * m[i, i]
+        q[n, j] = m[j, i] + m[i, j]
+        q[n, k] = m[k, i] + m[i, k]
+        q[n, 3] = m[k, j] - m[j, k]
+    return q / _norm4(q)[:, None]
+
+
+def _canonical(q: FloatArray) -> FloatArray:
+    """``w >= 0``; where ``w`` is 0, the first nonzero of x, y, z positive."""
+    w0 = q[:, 3] == 0
+    flip = (q[:, 3] < 0) | (w0 & (q[:, 0] < 0))
+    wx0 = w0 & (q[:, 0] == 0)
+    flip |= wx0 & (q[:, 1] < 0)
+    flip |= wx0 & (q[:, 1] == 0) & (q[:, 2] < 0)
+    return np.where(flip[:, None], -q, q)
 
 
 def rpy_from_matrix(R: ArrayLike) -> FloatArray:
@@ -167,7 +268,9 @@ def slerp(R0: ArrayLike, R1: ArrayLike, t: ArrayLike) -> FloatArray:
     R0 = _as_float(R0, (3, 3), "R0")
     R1 = _as_float(R1, (3, 3), "R1")
     t = np.asarray(t, dtype=np.float64)
-    s = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([R0, R1])))
+    from scipy.spatial.transform import Slerp
+
+    s = Slerp([0.0, 1.0], _rotation_class().from_matrix(np.stack([R0, R1])))
     return s(np.clip(t.reshape(-1), 0.0, 1.0)).as_matrix().reshape(*t.shape, 3, 3)
 
 
@@ -211,10 +314,11 @@ def is_rotation(R: ArrayLike, tol: float = ORTHONORMAL_TOL) -> bool:
 # --- scalar kernels for numba ------------------------------------------------------------
 
 
-@nb.njit(cache=True, fastmath=False)
-def so3_exp_nb(w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """Rodrigues' formula for one rotation vector (3,), Taylor series near zero."""
-    th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+@nb.njit(cache=True, inline="always")
+def so3_exp_into_nb(x, y, z, R):  # pragma: no cover - compiled
+    """Rodrigues' formula for the rotation vector ``(x, y, z)`` into ``R`` (3, 3), Taylor
+    series near zero."""
+    th2 = x * x + y * y + z * z
     th = math.sqrt(th2)
     if th < 1e-6:
         a = 1.0 - th2 / 6.0
@@ -222,8 +326,6 @@ def so3_exp_nb(w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     else:
         a = math.sin(th) / th
         b = (1.0 - math.cos(th)) / th2
-    x, y, z = w[0], w[1], w[2]
-    R = np.empty((3, 3))
     R[0, 0] = 1.0 - b * (y * y + z * z)
     R[1, 1] = 1.0 - b * (x * x + z * z)
     R[2, 2] = 1.0 - b * (x * x + y * y)
@@ -233,50 +335,143 @@ def so3_exp_nb(w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     R[2, 0] = -a * y + b * x * z
     R[1, 2] = -a * x + b * y * z
     R[2, 1] = a * x + b * y * z
+
+
+@nb.njit(cache=True, fastmath=False)
+def so3_exp_nb(w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Rodrigues' formula for one rotation vector (3,), Taylor series near zero."""
+    R = np.empty((3, 3))
+    so3_exp_into_nb(w[0], w[1], w[2], R)
     return R
+
+
+@nb.njit(cache=True, inline="always")
+def so3_log_parts_nb(r00, r01, r02, r10, r11, r12, r20, r21, r22):  # pragma: no cover
+    """The rotation vector ``(x, y, z)`` of the rotation matrix given by its entries,
+    robust near 0 and near pi."""
+    tr = r00 + r11 + r22
+    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
+    v0 = r21 - r12
+    v1 = r02 - r20
+    v2 = r10 - r01
+    s = 0.5 * math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    th = math.atan2(s, c)
+    if th < 1e-6:
+        f = 0.5 * (1.0 + th * th / 6.0)
+        return f * v0, f * v1, f * v2
+    if th < math.pi - 1e-4:
+        f = th / (2.0 * s)
+        return f * v0, f * v1, f * v2
+    # near pi: axis from the symmetric part, sign from the skew part
+    d0 = math.sqrt(max(0.0, (r00 - c) / (1.0 - c)))
+    d1 = math.sqrt(max(0.0, (r11 - c) / (1.0 - c)))
+    d2 = math.sqrt(max(0.0, (r22 - c) / (1.0 - c)))
+    if d0 >= d1 and d0 >= d2:
+        d1 = math.copysign(d1, r01 + r10)
+        d2 = math.copysign(d2, r02 + r20)
+        if v0 < 0:
+            d0, d1, d2 = -d0, -d1, -d2
+    elif d1 >= d2:
+        d0 = math.copysign(d0, r01 + r10)
+        d2 = math.copysign(d2, r12 + r21)
+        if v1 < 0:
+            d0, d1, d2 = -d0, -d1, -d2
+    else:
+        d0 = math.copysign(d0, r02 + r20)
+        d1 = math.copysign(d1, r12 + r21)
+        if v2 < 0:
+            d0, d1, d2 = -d0, -d1, -d2
+    n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return th * d0 / n, th * d1 / n, th * d2 / n
 
 
 @nb.njit(cache=True)
 def so3_log_nb(R: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """Rotation vector (3,) of one rotation matrix, robust near 0 and near pi."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
-    v0 = R[2, 1] - R[1, 2]
-    v1 = R[0, 2] - R[2, 0]
-    v2 = R[1, 0] - R[0, 1]
-    s = 0.5 * math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    th = math.atan2(s, c)
     out = np.empty(3)
-    if th < 1e-6:
-        f = 0.5 * (1.0 + th * th / 6.0)
-        out[0], out[1], out[2] = f * v0, f * v1, f * v2
-        return out
-    if th < math.pi - 1e-4:
-        f = th / (2.0 * s)
-        out[0], out[1], out[2] = f * v0, f * v1, f * v2
-        return out
-    # near pi: axis from the symmetric part, sign from the skew part
-    d0 = math.sqrt(max(0.0, (R[0, 0] - c) / (1.0 - c)))
-    d1 = math.sqrt(max(0.0, (R[1, 1] - c) / (1.0 - c)))
-    d2 = math.sqrt(max(0.0, (R[2, 2] - c) / (1.0 - c)))
-    if d0 >= d1 and d0 >= d2:
-        d1 = math.copysign(d1, R[0, 1] + R[1, 0])
-        d2 = math.copysign(d2, R[0, 2] + R[2, 0])
-        if v0 < 0:
-            d0, d1, d2 = -d0, -d1, -d2
-    elif d1 >= d2:
-        d0 = math.copysign(d0, R[0, 1] + R[1, 0])
-        d2 = math.copysign(d2, R[1, 2] + R[2, 1])
-        if v1 < 0:
-            d0, d1, d2 = -d0, -d1, -d2
-    else:
-        d0 = math.copysign(d0, R[0, 2] + R[2, 0])
-        d1 = math.copysign(d1, R[1, 2] + R[2, 1])
-        if v2 < 0:
-            d0, d1, d2 = -d0, -d1, -d2
-    n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    out[0], out[1], out[2] = th * d0 / n, th * d1 / n, th * d2 / n
+    out[0], out[1], out[2] = so3_log_parts_nb(
+        R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2]
+    )
     return out
+
+
+@intrinsic
+def _fma_intrinsic(typingctx, a, b, c):  # pragma: no cover - compiled
+    """``a * b + c`` rounded once (IEEE 754 fused multiply-add; one instruction on any
+    x86-64 or ARM CPU of the last decade, a correct libm call elsewhere)."""
+    sig = nb.float64(nb.float64, nb.float64, nb.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        d = ir.DoubleType()
+        f = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(f, args)
+
+    return sig, codegen
+
+
+#: :func:`_fma_intrinsic` as kernels call it, ``fma_nb(a, b, c)`` (numba's intrinsic
+#: takes the typing context itself; typed ``Any`` for the type checker).
+fma_nb: Any = _fma_intrinsic
+
+
+# The small products below are the ones the step loop once left to BLAS (numba's ``@``),
+# written out with the rounding of OpenBLAS's own kernels for them (a chain of fused
+# multiply-adds in this order): the plans are those of the BLAS-based loop, bit for bit,
+# and now the same on every CPU (OpenBLAS picks its kernel by CPU), at a tenth of the cost
+# of a BLAS call for a 3x3 product.
+
+
+@nb.njit(cache=True, inline="always")
+def mat3_mul_into_nb(A, B, out):  # pragma: no cover - compiled
+    """``out = A @ B`` for (3, 3) matrices (``out`` neither of them)."""
+    for r in range(3):
+        a0, a1, a2 = A[r, 0], A[r, 1], A[r, 2]
+        for c in range(3):
+            out[r, c] = fma_nb(a2, B[2, c], fma_nb(a1, B[1, c], a0 * B[0, c]))
+
+
+@nb.njit(cache=True, inline="always")
+def mat3_mul_bt_into_nb(A, B, out):  # pragma: no cover - compiled
+    """``out = A @ B.T`` for (3, 3) matrices (``out`` neither of them)."""
+    for r in range(3):
+        a0, a1, a2 = A[r, 0], A[r, 1], A[r, 2]
+        for c in range(3):
+            out[r, c] = fma_nb(a2, B[c, 2], fma_nb(a1, B[c, 1], a0 * B[c, 0]))
+
+
+@nb.njit(cache=True, inline="always")
+def _dot3_bt(A, B, r, c):  # pragma: no cover - compiled
+    return fma_nb(A[r, 2], B[c, 2], fma_nb(A[r, 1], B[c, 1], A[r, 0] * B[c, 0]))
+
+
+@nb.njit(cache=True, inline="always")
+def mat3_mul_bt_parts_nb(A, B):  # pragma: no cover - compiled
+    """The entries of ``A @ B.T`` for (3, 3) matrices, row by row (nine numbers)."""
+    return (
+        _dot3_bt(A, B, 0, 0), _dot3_bt(A, B, 0, 1), _dot3_bt(A, B, 0, 2),
+        _dot3_bt(A, B, 1, 0), _dot3_bt(A, B, 1, 1), _dot3_bt(A, B, 1, 2),
+        _dot3_bt(A, B, 2, 0), _dot3_bt(A, B, 2, 1), _dot3_bt(A, B, 2, 2),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, inline="always")
+def mat4_mul_into_nb(A, B, out):  # pragma: no cover - compiled
+    """``out = A @ B`` for (4, 4) matrices (``out`` neither of them)."""
+    for r in range(4):
+        a0, a1, a2, a3 = A[r, 0], A[r, 1], A[r, 2], A[r, 3]
+        for c in range(4):
+            out[r, c] = fma_nb(a3, B[3, c], fma_nb(a2, B[2, c], fma_nb(a1, B[1, c], a0 * B[0, c])))
+
+
+@nb.njit(cache=True, inline="always")
+def mat3_vec_parts_nb(A, x, y, z):  # pragma: no cover - compiled
+    """The three entries of ``A @ (x, y, z)`` for a (3, 3) matrix (OpenBLAS's matrix-vector
+    kernel sums the first two products before it adds the last)."""
+    return (
+        fma_nb(A[0, 2], z, fma_nb(A[0, 0], x, A[0, 1] * y)),
+        fma_nb(A[1, 2], z, fma_nb(A[1, 0], x, A[1, 1] * y)),
+        fma_nb(A[2, 2], z, fma_nb(A[2, 0], x, A[2, 1] * y)),
+    )
 
 
 @nb.njit(cache=True)

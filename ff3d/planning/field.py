@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ff3d._compile import key_on_sources
-from ff3d.geometry.bvh import min_focal_sum_nb
+from ff3d.geometry.focal import min_focal_sum_work_nb
 from ff3d.geometry.transforms import FloatArray
 from ff3d.planning.stream import TRANSFER
 
@@ -171,36 +171,43 @@ def kernel_fields(fields: Sequence[FieldConfig], links: ArrayLike) -> tuple:
     )
 
 
-@nb.njit(cache=True)
-def _apply(T, p, out):  # pragma: no cover - compiled
-    for r in range(3):
-        out[r] = T[r, 0] * p[0] + T[r, 1] * p[1] + T[r, 2] * p[2] + T[r, 3]
-
-
 @nb.njit(cache=True, inline="always")
 def field_foci_nb(link, p1, p2, f, Ts, T_nozzle, spot, spot_margin, P1, P2):  # pragma: no cover
     """The world foci of field ``f`` into ``P1``, ``P2`` (``link``, ``p1``, ``p2`` of
     :func:`kernel_fields`): a robot link's from its pose in ``Ts`` (FK); the stream's
     from the nozzle pose ``T_nozzle`` to ``spot_margin`` short of the spot."""
-    if link[f] == STREAM_LINK:
+    i = link[f]
+    if i == STREAM_LINK:
         for a in range(3):
             P1[a] = T_nozzle[a, 3]
             P2[a] = spot[a] - spot_margin * T_nozzle[a, 2]
     else:
-        _apply(Ts[link[f]], p1[f], P1)
-        _apply(Ts[link[f]], p2[f], P2)
+        for r in range(3):
+            P1[r] = (
+                Ts[i, r, 0] * p1[f, 0]
+                + Ts[i, r, 1] * p1[f, 1]
+                + Ts[i, r, 2] * p1[f, 2]
+                + Ts[i, r, 3]
+            )
+            P2[r] = (
+                Ts[i, r, 0] * p2[f, 0]
+                + Ts[i, r, 1] * p2[f, 1]
+                + Ts[i, r, 2] * p2[f, 2]
+                + Ts[i, r, 3]
+            )
 
 
 @nb.njit(cache=True, inline="always")
 def field_force_nb(
-    P1, P2, law, prev_P1, has_prev, dt, on, obstacles, hints, f, stack, point, force
+    P1, P2, law, prev_P1, has_prev, dt, on, obstacles, hints, f, stack, work, point, force
 ):  # pragma: no cover - compiled
     """The field of one protected link with world foci P1, P2 and the force law ``law`` =
     ``(kf, kp, er, speed_mode, er_floor, v_max)`` (row ``f`` of :func:`kernel_fields`).
 
-    The smallest-Cx obstacle point goes into ``point`` (:func:`ff3d.geometry.bvh.
-    min_focal_sum_nb` over ``obstacles`` with the int64 scratch ``stack``, warm-started
-    by ``hints[f]`` = the (obstacle, triangle) of the link's last query, then updated).
+    The smallest-Cx obstacle point goes into ``point`` (:func:`ff3d.geometry.focal.
+    min_focal_sum_work_nb` over ``obstacles`` with the int64 scratch ``stack`` and the
+    float64 ``work`` (:meth:`ff3d.geometry.bvh.ObstacleSet.work`), warm-started by
+    ``hints[f]`` = the (obstacle, triangle) of the link's last query, then updated).
     Er is fixed, or scaled by the speed of P1 since ``prev_P1[f]`` over ``dt`` (eq. 5;
     speed 0 without ``has_prev``). The eq. 8 force (the corrected eq. 7's magnitude,
     from the point towards P1) goes into ``force``, zero when ``on`` is False. Returns
@@ -208,7 +215,9 @@ def field_force_nb(
     """
     kf, kp, er, speed_mode, er_floor, v_max = law
     L = math.sqrt((P2[0] - P1[0]) ** 2 + (P2[1] - P1[1]) ** 2 + (P2[2] - P1[2]) ** 2)
-    val, o, t = min_focal_sum_nb(P1, P2, obstacles, hints[f, 0], hints[f, 1], stack, point)
+    val, o, t = min_focal_sum_work_nb(
+        P1, P2, obstacles, hints[f, 0], hints[f, 1], stack, work, point
+    )
     hints[f, 0] = o
     hints[f, 1] = t
     cx = val / L

@@ -99,10 +99,13 @@ class PlannedPath:
         q = quat_slerp(self.quats[i], self.quats[i + 1], f)
         return p, tf.matrix_from_quat(q)
 
+    def step_arc_lengths(self, speed: float, dt: float) -> FloatArray:
+        """``(T,)`` the spot's arc length at every step at constant speed, m."""
+        return np.arange(self.n_steps(speed, dt)) * (speed * dt)
+
     def steps(self, speed: float, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(s (T,), spots (T, 3), R_planned (T, 3, 3))`` for every step at constant speed."""
-        n = self.n_steps(speed, dt)
-        s = np.arange(n) * (speed * dt)
+        s = self.step_arc_lengths(speed, dt)
         p, R = self.sample(s)
         return s, p, R
 
@@ -257,7 +260,9 @@ def coverage_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
     """The raster of ``spec.coverage`` (:mod:`ff3d.coverage.patches`) as a planned path: the
     stream into the surface, the tool x axis across the passes, the spray per vertex.
     ``spacing_m: auto`` is chosen from the scene's spray model
-    (:func:`ff3d.coverage.coat.auto_spacing`); ``overspray_m: auto`` is half the spray width."""
+    (:func:`ff3d.coverage.coat.auto_spacing`); ``overspray_m: auto`` is half the spray width.
+    A ``faces_facing`` target is a raster per patch, joined (:mod:`ff3d.coverage.facing`)."""
+    from ff3d.coverage import facing
     from ff3d.coverage import rasters as cov
     from ff3d.coverage.spray import auto_spacing
 
@@ -266,9 +271,14 @@ def coverage_path(spec: PathSpec, geometry: SceneGeometry) -> PlannedPath:
     spray = geometry.scene.spray
     spacing = c.spacing_m if c.spacing_m is not None else auto_spacing(spray)
     over = c.overspray_m if c.overspray_m is not None else (spray.width_m / 2,) * 2
-    cp = cov.generate(
-        c, geometry, spec.surface, spacing=spacing, overspray=over, step_m=spec.spacing_m
-    )
+    make = facing.generate_facing if c.faces_facing is not None else cov.generate
+    cp = make(c, geometry, spec.surface, spacing=spacing, overspray=over, step_m=spec.spacing_m)
+    return planned_coverage(cp)
+
+
+def planned_coverage(cp: cov.CoveragePath) -> PlannedPath:
+    """A coverage path's vertices as a planned path: each vertex's frame with z along
+    its stream direction and x along its ``across`` (the tool x axis across the passes)."""
     rotations = [frame_from_direction(d, x) for d, x in zip(cp.directions, cp.across)]
     return _planned(
         cp.points, rotations, cp.corners, "path.coverage",

@@ -30,7 +30,7 @@ from ff3d.geometry.cloud import CloudIndex, points_min_focal_sum
 from ff3d.kinematics.ik import IKSolver
 from ff3d.kinematics.ik_common import IK_OK
 from ff3d.planning.field import STREAM_LINK, force_magnitude, joint_limit_torque, kernel_fields
-from ff3d.planning.path import build_path
+from ff3d.planning.path import PlannedPath, build_path
 from ff3d.planning.step import (
     JACOBIAN_STEP_RAD,
     OUTPUTS,
@@ -50,7 +50,7 @@ from ff3d.planning.stream import (
     update_length,
     update_orientation,
 )
-from ff3d.planning.trajectory import IKFailure, PreparedPlan, Trajectory
+from ff3d.planning.trajectory import ROBOT_WARNINGS_KEY, IKFailure, PreparedPlan, Trajectory
 from ff3d.scene import Scene, SceneGeometry
 from ff3d.scene.robot_setup import home_joints, setup_robot
 
@@ -58,8 +58,11 @@ from ff3d.scene.robot_setup import home_joints, setup_robot
 _STEP_LOOP: Any = run_steps_nb
 
 
-def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan:
-    """Load the robot, build the geometry and the path; clear errors for what cannot work."""
+def prepare(
+    scene: Scene, geometry: SceneGeometry | None = None, path: PlannedPath | None = None
+) -> PreparedPlan:
+    """Load the robot, build the geometry and the path (``path``: one made already, for
+    a part of the scene's coverage: a station's share); clear errors for what cannot work."""
     t0 = time.perf_counter()
     if scene.path is None:
         raise PlanError(f"scene {scene.name!r} has no path")
@@ -71,7 +74,7 @@ def prepare(scene: Scene, geometry: SceneGeometry | None = None) -> PreparedPlan
     geometry = (
         geometry if geometry is not None and geometry.scene is scene else SceneGeometry(scene)
     )
-    path = build_path(scene.path, geometry)
+    path = path if path is not None else build_path(scene.path, geometry)
     n = path.n_steps(scene.planner.speed_mps, scene.planner.dt_s)
     if n > scene.planner.max_steps:
         raise SceneError(
@@ -135,7 +138,7 @@ def plan_path(scene: Scene, *, prepared: PreparedPlan | None = None) -> Trajecto
     prep = prepared if prepared is not None and prepared.scene is scene else prepare(scene)
     t1 = time.perf_counter()
     cfg = scene.planner
-    s = prep.path.steps(cfg.speed_mps, cfg.dt_s)[0]
+    s = prep.path.step_arc_lengths(cfg.speed_mps, cfg.dt_s)  # sampled once, in _run
     traj, compile_s = _run(prep, s)
     if cfg.coat_speed and traj.coat is not None:  # with the coat in mind: re-plan
         from ff3d.coverage.speed import COAT_SPEED_ITERATIONS, coat_speed_schedule
@@ -154,6 +157,22 @@ def plan_path(scene: Scene, *, prepared: PreparedPlan | None = None) -> Trajecto
             compile_s += more
     traj.prepare_s = prep.prepare_s
     traj.compile_s = compile_s
+    traj.plan_s = time.perf_counter() - t1 - compile_s
+    traj.compute_time_s = traj.prepare_s + traj.plan_s
+    if prep.robot.warnings:  # visual meshes missing: the summary's warnings say so
+        traj.extra[ROBOT_WARNINGS_KEY] = list(prep.robot.warnings)
+    return traj
+
+
+def plan_path_along(scene: Scene, prepared: PreparedPlan, s: np.ndarray) -> Trajectory:
+    """:func:`plan_path` with the spot at the arc lengths ``s`` (T,) of one's own schedule
+    (m along the path, increasing: the spot speed they make is followed exactly), without
+    the coat-speed iterations (a schedule made with the coat in mind elsewhere: a
+    station's of :mod:`ff3d.stations`)."""
+    prep = prepared if prepared.scene is scene else prepare(scene)
+    t1 = time.perf_counter()
+    traj, compile_s = _run(prep, np.asarray(s, dtype=np.float64))
+    traj.prepare_s, traj.compile_s = prep.prepare_s, compile_s
     traj.plan_s = time.perf_counter() - t1 - compile_s
     traj.compute_time_s = traj.prepare_s + traj.plan_s
     return traj
@@ -398,4 +417,4 @@ def _reference_joint_limit_moment(
     return M
 
 
-__all__ = ["plan_path", "plan_reference", "prepare"]
+__all__ = ["plan_path", "plan_path_along", "plan_reference", "prepare"]

@@ -31,8 +31,13 @@ import numba as nb
 import numpy as np
 
 from ff3d._compile import key_on_sources
-from ff3d.geometry.bvh import STACK_SIZE
-from ff3d.geometry.transforms import so3_exp_nb
+from ff3d.geometry.focal import STACK_SIZE, focal_work
+from ff3d.geometry.transforms import (
+    mat3_mul_bt_into_nb,
+    mat3_mul_into_nb,
+    mat4_mul_into_nb,
+    so3_exp_nb,
+)
 from ff3d.kinematics.ik import ik_nearest_nb
 from ff3d.kinematics.ik_common import IK_OK
 from ff3d.kinematics.robot import fk_chain_nb
@@ -40,12 +45,12 @@ from ff3d.planning.field import STREAM_LINK, field_foci_nb, field_force_nb, join
 from ff3d.planning.stream import (
     MOMENT_MODE,
     add_repulsive_moment_nb,
-    damped_update_nb,
+    damped_update_into_nb,
     length_force_nb,
     length_push_nb,
     select_moment_nb,
     update_length_nb,
-    update_orientation_nb,
+    update_orientation_into_nb,
 )
 
 if TYPE_CHECKING:
@@ -136,7 +141,7 @@ def joint_limit_args(scene: Scene, robot: Robot) -> tuple:
 
 
 @nb.njit(cache=True, inline="always")
-def _nozzle_and_flange(
+def nozzle_and_flange_nb(
     R, spot, stream_len, T_nozzle_flange, T_nozzle, T_flange
 ):  # pragma: no cover
     """Eq. 20: the nozzle ``stream_len`` back from the spot along the stream, and the
@@ -145,8 +150,9 @@ def _nozzle_and_flange(
         for c in range(3):
             T_nozzle[r, c] = R[r, c]
         T_nozzle[r, 3] = spot[r] - stream_len * R[r, 2]
+    T_nozzle[3, 0] = T_nozzle[3, 1] = T_nozzle[3, 2] = 0.0
     T_nozzle[3, 3] = 1.0
-    T_flange[:, :] = T_nozzle @ T_nozzle_flange
+    mat4_mul_into_nb(T_nozzle, T_nozzle_flange, T_flange)
 
 
 @nb.njit(cache=True)
@@ -162,13 +168,15 @@ def joint_limit_moment_nb(
     w = np.zeros(3)
     T_nozzle = np.zeros((4, 4))
     T_flange = np.zeros((4, 4))
+    R_turned = np.empty((3, 3))
     q_turned = np.empty(6)
     info = np.zeros(3)
     for a in range(3):
         M[a] = 0.0
         w[:] = 0.0
         w[a] = h
-        _nozzle_and_flange(so3_exp_nb(w) @ R, spot, stream_len, T_nozzle_flange, T_nozzle, T_flange)
+        mat3_mul_into_nb(so3_exp_nb(w), R, R_turned)
+        nozzle_and_flange_nb(R_turned, spot, stream_len, T_nozzle_flange, T_nozzle, T_flange)
         # np.bool_(True), not True: a literal argument makes numba compile the IK again
         if ik_nearest_nb(ik_args, T_flange, q, np.bool_(True), q_turned, info) == IK_OK:
             for j in range(6):
@@ -187,7 +195,8 @@ def run_steps_nb(
     stream length not reached.
 
     The tuples are taken apart here, once; per step and per field the helpers get plain
-    arrays and scalars (and the obstacles, for the min-Cx query).
+    arrays and scalars (and the obstacles, for the min-Cx query), and every buffer a step
+    writes is made here, before the loop.
     """
     nominal, spot_margin, dt, km, ksp, mode, fields_on, len_lo, len_hi, ksl, kd = dynamics
     lower, upper, jl_margin, jl_gain = joint_limits
@@ -197,10 +206,14 @@ def run_steps_nb(
     length_out, jl_torque_out, jl_moment_out = outputs[12:]
     damped = mode == _DAMPED
     variable = len_hi > len_lo
+    n_fields = link.shape[0]
     Ts = np.empty((kin[1].shape[0], 4, 4))
     T_nozzle = np.zeros((4, 4))
     T_flange = np.zeros((4, 4))
     R = R_plan[0].copy()
+    R_next = np.empty((3, 3))
+    dR_plan = np.empty((3, 3))
+    turn = np.empty((2, 3, 3))  # the orientation update's scratch
     q = q_home.copy()
     q_new = np.empty(6)
     M = np.zeros(3)
@@ -208,51 +221,56 @@ def run_steps_nb(
     omega = np.zeros(3)  # the damped mode's angular velocity (world frame), rad/s
     length, rate, length_force = nominal, 0.0, 0.0
     torque, M_jl = np.zeros(6), np.zeros(3)
-    P1, P2, pt, Fv = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    prev_p1 = np.zeros((link.shape[0], 3))
-    hints = np.full((link.shape[0], 2), -1, dtype=np.int64)  # last step's best triangles
+    P1, P2, pt, Fv, nozzle = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    prev_p1 = np.zeros((n_fields, 3))
+    hints = np.full((n_fields, 2), -1, dtype=np.int64)  # last step's best triangles
     stack = np.empty(STACK_SIZE + obstacles[0].shape[0], dtype=np.int64)
+    work = focal_work(obstacles[0].shape[0])
     for k in range(spots.shape[0]):
         spot = spots[k]
         if k > 0:  # eq. 18 (or the damped update), after the plan's own rotation
-            dR_plan = R_plan[k] @ R_plan[k - 1].T
+            mat3_mul_bt_into_nb(R_plan[k], R_plan[k - 1], dR_plan)
             if damped:
-                R = damped_update_nb(R, omega, M, km, kd, dt, dR_plan)
+                damped_update_into_nb(R, omega, M, km, kd, dt, dR_plan, turn, R_next)
             else:
-                R = update_orientation_nb(R, M, km, dt, dR_plan)
+                update_orientation_into_nb(R, M, km, dt, dR_plan, turn, R_next)
+            R, R_next = R_next, R
             if variable:
                 length, rate = update_length_nb(
                     length, rate, length_force, km, kd, dt, len_lo, len_hi, nominal, mode
                 )
-        _nozzle_and_flange(R, spot, length, T_nozzle_flange, T_nozzle, T_flange)
+        nozzle_and_flange_nb(R, spot, length, T_nozzle_flange, T_nozzle, T_flange)
         status = ik_nearest_nb(ik_args, T_flange, q, np.bool_(True), q_new, info)
         if status != IK_OK and variable and k > 0 and length != length_out[k - 1]:
             length, rate = length_out[k - 1], 0.0  # the length gives way to the reach
-            _nozzle_and_flange(R, spot, length, T_nozzle_flange, T_nozzle, T_flange)
+            nozzle_and_flange_nb(R, spot, length, T_nozzle_flange, T_nozzle, T_flange)
             status = ik_nearest_nb(ik_args, T_flange, q, np.bool_(True), q_new, info)
         if status != IK_OK:
             R_out[k] = R
             length_out[k] = length
             return k, status
-        q[:] = q_new
+        for j in range(6):
+            q[j] = q_new[j]
+            q_out[k, j] = q_new[j]
         fk_chain_nb(kin, q, Ts)
-        q_out[k] = q
-        R_out[k] = R
+        for r in range(3):
+            for c in range(3):
+                R_out[k, r, c] = R[r, c]
         length_out[k] = length
         for a in range(3):
+            nozzle[a] = T_nozzle[a, 3]
             nozzle_out[k, a] = T_nozzle[a, 3]
-        M_rep[:] = 0.0
+        M_rep[0] = M_rep[1] = M_rep[2] = 0.0
         any_force = False
         along = 0.0
-        for f in range(link.shape[0]):  # each link's field (eqs 6-8) and moment (eqs 9-12)
+        for f in range(n_fields):  # each link's field (eqs 6-8) and moment (eqs 9-12)
             field_foci_nb(link, p1, p2, f, Ts, T_nozzle, spot, spot_margin, P1, P2)
             law = (kf[f], kp[f], er_fixed[f], speed_mode[f], er_floor[f], v_max[f])
             cx, er, o, pushes = field_force_nb(
-                P1, P2, law, prev_p1, k > 0, dt, fields_on, obstacles, hints, f, stack, pt, Fv
-            )
-            if pushes and add_repulsive_moment_nb(
-                Fv, transfer[f], P1, P2, T_nozzle[:3, 3], spot, M_rep
-            ):
+                P1, P2, law, prev_p1, k > 0, dt, fields_on, obstacles, hints, f, stack, work,
+                pt, Fv,
+            )  # fmt: skip
+            if pushes and add_repulsive_moment_nb(Fv, transfer[f], P1, P2, nozzle, spot, M_rep):
                 any_force = True
                 if variable:
                     along += length_push_nb(Fv, P1, P2, pt, cx, R, link[f] == STREAM_LINK)
@@ -274,7 +292,8 @@ def run_steps_nb(
             jl_torque_out[k] = torque
         # eqs 13-14: the spring or the repulsion (the length's too), for the next step
         branch_out[k] = select_moment_nb(M_rep, any_force, R_plan[k], R, ksp, mode, M)
-        moment_out[k] = M
+        for a in range(3):
+            moment_out[k, a] = M[a]
         if variable:
             length_force = length_force_nb(along, length, nominal, ksl, any_force, mode)
     return spots.shape[0], IK_OK

@@ -39,8 +39,10 @@ Past the paper (docs/method-decisions.md, "The damped mode" and "The variable st
   :func:`update_length`.
 
 The step loop runs the compiled twins: :func:`add_repulsive_moment_nb` per link,
-:func:`select_moment_nb`, :func:`update_orientation_nb` or :func:`damped_update_nb`,
-:func:`length_push_nb` per link, :func:`length_force_nb` and :func:`update_length_nb`.
+:func:`select_moment_nb`, :func:`update_orientation_into_nb` or
+:func:`damped_update_into_nb` (into buffers the loop keeps: no allocation, no BLAS call
+per step), :func:`length_push_nb` per link, :func:`length_force_nb` and
+:func:`update_length_nb`.
 """
 
 from __future__ import annotations
@@ -53,7 +55,14 @@ from numpy.typing import ArrayLike
 
 from ff3d._compile import key_on_sources
 from ff3d.geometry import transforms as tf
-from ff3d.geometry.transforms import FloatArray, so3_exp_nb, so3_log_nb
+from ff3d.geometry.transforms import (
+    FloatArray,
+    mat3_mul_bt_parts_nb,
+    mat3_mul_into_nb,
+    mat3_vec_parts_nb,
+    so3_exp_into_nb,
+    so3_log_parts_nb,
+)
 
 key_on_sources(__file__)  # this module's kernels are keyed on every kernel source (ff3d._compile)
 
@@ -217,15 +226,23 @@ def transferred_force_nb(F, transfer, P1, P2, out):  # pragma: no cover - compil
 def add_repulsive_moment_nb(F, transfer, P1, P2, nozzle, spot, M):  # pragma: no cover
     """Eqs 9-12 for one link's force ``F`` (its foci P1, P2; ``transfer`` a
     :data:`TRANSFER` code): adds ``(nozzle - spot) x F'`` to ``M``. Returns whether the
-    force turns the stream (False for ``"none"``, and ``M`` is left alone)."""
+    force turns the stream (False for ``"none"``, and ``M`` is left alone). The
+    arithmetic of :func:`transferred_force_nb`, in registers."""
     if transfer == _NONE:
         return False
-    Ft = np.empty(3)
-    transferred_force_nb(F, transfer, P1, P2, Ft)
+    f0, f1, f2 = F[0], F[1], F[2]
+    if transfer == _PERPENDICULAR:
+        ux, uy, uz = P2[0] - P1[0], P2[1] - P1[1], P2[2] - P1[2]
+        n = math.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / n, uy / n, uz / n
+        d = F[0] * ux + F[1] * uy + F[2] * uz
+        f0 -= d * ux
+        f1 -= d * uy
+        f2 -= d * uz
     rx, ry, rz = nozzle[0] - spot[0], nozzle[1] - spot[1], nozzle[2] - spot[2]
-    M[0] += ry * Ft[2] - rz * Ft[1]
-    M[1] += rz * Ft[0] - rx * Ft[2]
-    M[2] += rx * Ft[1] - ry * Ft[0]
+    M[0] += ry * f2 - rz * f1
+    M[1] += rz * f0 - rx * f2
+    M[2] += rx * f1 - ry * f0
     return True
 
 
@@ -233,39 +250,64 @@ def add_repulsive_moment_nb(F, transfer, P1, P2, nozzle, spot, M):  # pragma: no
 def select_moment_nb(M_rep, any_force, R_planned, R, ksp, mode, M):  # pragma: no cover
     """Eq. 14 with the corrected spring (eq. 13, ``Ksp log(R_planned R^T)``): the moment
     that acts into ``M``; returns its branch. ``mode`` is a :data:`MOMENT_MODE` code
-    (damped sums, as sum does)."""
-    lg = so3_log_nb(R_planned @ R.T)
+    (damped sums, as sum does). The spring is computed only where it acts."""
+    if mode == _SWITCH and any_force:
+        M[0], M[1], M[2] = M_rep[0], M_rep[1], M_rep[2]
+        return BRANCH_REPULSIVE
+    e00, e01, e02, e10, e11, e12, e20, e21, e22 = mat3_mul_bt_parts_nb(R_planned, R)
+    lg = so3_log_parts_nb(e00, e01, e02, e10, e11, e12, e20, e21, e22)
     if mode != _SWITCH:
         for a in range(3):
             M[a] = M_rep[a] + ksp * lg[a]
         return BRANCH_SUM
-    if any_force:
-        M[:] = M_rep
-        return BRANCH_REPULSIVE
     for a in range(3):
         M[a] = ksp * lg[a]
     return BRANCH_SPRING
 
 
 @nb.njit(cache=True, inline="always")
-def update_orientation_nb(R, M, km, dt, dR_plan):  # pragma: no cover - compiled
-    """:func:`update_orientation` (eq. 18 on SO(3)): ``exp(Km 0.5 M dt^2) dR_plan R``."""
-    w = np.empty(3)
-    for a in range(3):
-        w[a] = km * 0.5 * M[a] * dt * dt
-    return so3_exp_nb(w) @ (dR_plan @ R)
+def _turn_into(R, x, y, z, dR_plan, tmp, out):  # pragma: no cover - compiled
+    """``out = exp([x, y, z]) (dR_plan R)``; ``tmp`` (2, 3, 3) scratch."""
+    mat3_mul_into_nb(dR_plan, R, tmp[0])
+    so3_exp_into_nb(x, y, z, tmp[1])
+    mat3_mul_into_nb(tmp[1], tmp[0], out)
 
 
 @nb.njit(cache=True, inline="always")
+def update_orientation_into_nb(R, M, km, dt, dR_plan, tmp, out):  # pragma: no cover
+    """:func:`update_orientation` (eq. 18 on SO(3)), ``exp(Km 0.5 M dt^2) dR_plan R``,
+    into ``out`` (3, 3); ``tmp`` (2, 3, 3) scratch."""
+    c = km * 0.5
+    _turn_into(R, c * M[0] * dt * dt, c * M[1] * dt * dt, c * M[2] * dt * dt, dR_plan, tmp, out)
+
+
+@nb.njit(cache=True)
+def update_orientation_nb(R, M, km, dt, dR_plan):  # pragma: no cover - compiled
+    """:func:`update_orientation` (eq. 18 on SO(3)): ``exp(Km 0.5 M dt^2) dR_plan R``."""
+    out = np.empty((3, 3))
+    update_orientation_into_nb(R, M, km, dt, dR_plan, np.empty((2, 3, 3)), out)
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def damped_update_into_nb(R, w, M, km, kd, dt, dR_plan, tmp, out):  # pragma: no cover
+    """:func:`damped_update` into ``out`` (3, 3): ``w`` (3,) becomes ``w_next``; ``tmp``
+    (2, 3, 3) scratch."""
+    wt0, wt1, wt2 = mat3_vec_parts_nb(dR_plan, w[0], w[1], w[2])
+    c = 1.0 / (1.0 + km * dt * kd)
+    w[0] = (wt0 + km * dt * M[0]) * c
+    w[1] = (wt1 + km * dt * M[1]) * c
+    w[2] = (wt2 + km * dt * M[2]) * c
+    h0, h1, h2 = 0.5 * (wt0 + w[0]) * dt, 0.5 * (wt1 + w[1]) * dt, 0.5 * (wt2 + w[2]) * dt
+    _turn_into(R, h0, h1, h2, dR_plan, tmp, out)
+
+
+@nb.njit(cache=True)
 def damped_update_nb(R, w, M, km, kd, dt, dR_plan):  # pragma: no cover - compiled
     """:func:`damped_update`: returns ``R_next``; ``w`` (3,) becomes ``w_next``."""
-    wt = dR_plan @ w
-    c = 1.0 / (1.0 + km * dt * kd)
-    half = np.empty(3)
-    for a in range(3):
-        w[a] = (wt[a] + km * dt * M[a]) * c
-        half[a] = 0.5 * (wt[a] + w[a]) * dt
-    return so3_exp_nb(half) @ (dR_plan @ R)
+    out = np.empty((3, 3))
+    damped_update_into_nb(R, w, M, km, kd, dt, dR_plan, np.empty((2, 3, 3)), out)
+    return out
 
 
 @nb.njit(cache=True, inline="always")

@@ -173,6 +173,60 @@ class Verification:
         }
 
 
+#: ``Trajectory.extra`` key of what the robot's loader let pass (visual meshes missing).
+ROBOT_WARNINGS_KEY = "robot_warnings"
+#: Most collision intervals a warning names (the rest are counted).
+WARNED_COLLISIONS = 3
+
+
+def plan_warnings(v: Verification | None, remedies: dict[str, Any] | None) -> list[str]:
+    """What a user must not miss about a checked plan: that it collides (every body and
+    obstacle pair, where) or breaks a joint's limit or speed, and which remedy made it
+    safe (the plan then differs from the scene as written) or that none did."""
+    out: list[str] = []
+    if remedies and remedies.get("needed"):
+        tried = ", ".join(a["remedy"] for a in remedies["tried"][1:]) or "none"
+        if remedies.get("chosen"):
+            changes = ", ".join(f"{k} = {v}" for k, v in remedies.get("changes", {}).items())
+            out.append(
+                f"the scene as written collides; planned with the remedy {remedies['chosen']!r}"
+                f" ({changes}), which the exact check finds collision-free (tried: {tried})"
+            )
+        elif not remedies.get("safe"):
+            out.append(
+                f"NOT SAFE: no remedy gave a collision-free plan (tried: {tried}); change the "
+                "set-up (the base, the tool, the path or the protected links)"
+            )
+        else:
+            out.append(
+                f"no remedy gave a plan that completes the path (tried: {tried}); the plan "
+                "stops where its IK failure says"
+            )
+    if v is None:
+        return out
+    if v.collisions:
+        steps = int(np.sum(v.colliding))
+        where = "; ".join(
+            f"{c['body']} with {c['obstacle']} at steps {c['first_step']}-{c['last_step']}"
+            f" (depth {max(0.0, -c['min_distance_m']) * 1e3:.0f} mm)"
+            for c in v.collisions[:WARNED_COLLISIONS]
+        )
+        more = len(v.collisions) - WARNED_COLLISIONS
+        out.append(
+            f"NOT SAFE: the exact check finds collisions at {steps} of {v.n_steps} steps: "
+            f"{where}" + (f"; and {more} more" if more > 0 else "")
+        )
+    for lim in v.joint_limit_violations:
+        out.append(
+            f"NOT SAFE: joint {lim['joint']} beyond its limits at steps {lim['first_step']}-{lim['last_step']}"
+        )
+    for sp in v.joint_speed_violations:
+        out.append(
+            f"NOT SAFE: joint {sp['joint']} faster than its limit at steps {sp['first_step']}-{sp['last_step']}"
+        )
+    return out
+
+
 def _finite_min(a: FloatArray) -> float | None:
     """The smallest value of ``a`` (T,); None if it holds no finite value."""
     finite = np.isfinite(a)
@@ -385,6 +439,10 @@ class Trajectory:
         if self.coat is not None:  # a coverage path: the coat's numbers (its map aside)
             out["coat"] = self.coat.statistics
         out["verify_s"] = out.get("verify_time_s")
+        out["remedies"] = self.extra.get("remedies")
+        out["warnings"] = list(self.extra.get(ROBOT_WARNINGS_KEY, ())) + plan_warnings(
+            self.verification, out["remedies"]
+        )
         return out
 
 
@@ -402,4 +460,11 @@ class PreparedPlan:
     prepare_s: float = 0.0
 
 
-__all__ = ["IKFailure", "PreparedPlan", "Trajectory", "Verification"]
+__all__ = [
+    "ROBOT_WARNINGS_KEY",
+    "IKFailure",
+    "PreparedPlan",
+    "Trajectory",
+    "Verification",
+    "plan_warnings",
+]

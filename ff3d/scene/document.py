@@ -11,18 +11,20 @@ from typing import Any
 
 import numpy as np
 
-from ff3d.errors import SceneError
+from ff3d.errors import SceneError, shown
 from ff3d.geometry import transforms as tf
 from ff3d.geometry.transforms import FloatArray
 from ff3d.scene.model import (
     FORMAT,
 )
-from ff3d.scene.params import PARAMS, Param
+from ff3d.scene.params import PARAMS, Param, to_float
 
 #: The first scene format: the same document with unit-less key names.
 FORMAT_V1 = "ff3d-scene/1"
 #: ``ff3d-scene/1`` key -> its name since ``ff3d-scene/2``.
 V1_RENAMED = {p.v1_key: p.key for p in PARAMS if p.v1_key} | {"spacing": "spacing_m"}
+#: The longest name, file name or choice a document's string field takes (characters).
+MAX_STRING = 4096
 
 
 class Doc:
@@ -71,12 +73,12 @@ class Doc:
     ) -> float:
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.fail(key, f"expected a number, got {v!r}")
-        x = float(v)
+            self.fail(key, f"expected a number, got {shown(v)}")
+        x = to_float(v)
         if not math.isfinite(x):
-            self.fail(key, f"must be finite, got {v!r}")
+            self.fail(key, f"must be finite, got {shown(v)}")
         if integer and x != int(x):
-            self.fail(key, f"expected an integer, got {v!r}")
+            self.fail(key, f"expected an integer, got {shown(v)}")
         if lo is not None and (x <= lo if lo_open else x < lo):
             self.fail(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {x:g}")
         if hi is not None and x > hi:
@@ -86,15 +88,17 @@ class Doc:
     def boolean(self, key: str, default: bool) -> bool:
         v = self.raw(key, default)
         if not isinstance(v, bool):
-            self.fail(key, f"expected true or false, got {v!r}")
+            self.fail(key, f"expected true or false, got {shown(v)}")
         return bool(v)
 
     def string(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
         v = self.raw(key, default)
         if not isinstance(v, str) or not v:
-            self.fail(key, f"expected a non-empty string, got {v!r}")
+            self.fail(key, f"expected a non-empty string, got {shown(v)}")
+        if len(v) > MAX_STRING:
+            self.fail(key, f"at most {MAX_STRING} characters, got {len(v):,}")
         if choices is not None and v not in choices:
-            self.fail(key, f"must be one of {', '.join(choices)}; got {v!r}")
+            self.fail(key, f"must be one of {', '.join(choices)}; got {shown(v)}")
         return str(v)
 
     def vector(
@@ -113,17 +117,19 @@ class Doc:
         return {p.key: self.param(p) for p in rows}
 
     def done(self) -> None:
-        extra = sorted(set(self.data) - self.used)
+        extra = sorted(set(self.data) - self.used, key=str)
         if extra:
-            new = V1_RENAMED.get(extra[0])
+            key = extra[0]
+            new = V1_RENAMED.get(key) if isinstance(key, str) else None
             if new in self.used:
                 self.fail(
-                    extra[0],
+                    key,
                     f"unknown field: it is {new!r} since {FORMAT} (a file that says "
                     f"format: {FORMAT_V1} is read with the old names)",
                 )
+            named = key if isinstance(key, str) and key.strip() else shown(key)  # '', 1, None
             self.fail(
-                extra[0], f"unknown field (allowed here: {', '.join(sorted(self.used)) or 'none'})"
+                named, f"unknown field (allowed here: {', '.join(sorted(self.used)) or 'none'})"
             )
 
 
@@ -131,13 +137,13 @@ def read_vector(
     v: Any, n: int, where: str, source: str | None, *, positive: bool = False, unit: bool = False
 ) -> tuple[float, ...]:
     if not isinstance(v, (list, tuple)) or len(v) != n:
-        raise SceneError(where, f"expected a list of {n} numbers, got {v!r}", source)
+        raise SceneError(where, f"expected a list of {n} numbers, got {shown(v)}", source)
     out = []
     for i, x in enumerate(v):
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
-            raise SceneError(f"{where}[{i}]", f"expected a finite number, got {x!r}", source)
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(to_float(x)):
+            raise SceneError(f"{where}[{i}]", f"expected a finite number, got {shown(x)}", source)
         if positive and float(x) <= 0:
-            raise SceneError(f"{where}[{i}]", f"must be > 0, got {x!r}", source)
+            raise SceneError(f"{where}[{i}]", f"must be > 0, got {shown(x)}", source)
         out.append(float(x))
     if unit:
         norm = math.sqrt(sum(x * x for x in out))
@@ -166,4 +172,4 @@ def read_pose(d: Doc, key: str) -> FloatArray:
     return tf.make_pose(R, xyz)
 
 
-__all__ = ["FORMAT_V1", "V1_RENAMED", "Doc", "read_pose", "read_vector"]
+__all__ = ["FORMAT_V1", "MAX_STRING", "V1_RENAMED", "Doc", "read_pose", "read_vector"]

@@ -2,7 +2,11 @@
 work-surface queries (closest point, projection, normal) that paths are built with.
 
 Meshes are cached by what they depend on (shape, size, file, inline bytes), not by
-pose, so moving an obstacle rebuilds nothing.
+pose, so moving an obstacle rebuilds nothing. A box's and a cylinder's triangles are
+made without trimesh (:mod:`ff3d.geometry.primitives`, equal to trimesh's): a scene of
+primitives is planned and checked without importing it, and its trimesh meshes
+(:attr:`SceneGeometry.meshes`, what the viewer, the exporters and coverage use) are made
+when first asked for.
 """
 
 from __future__ import annotations
@@ -10,68 +14,130 @@ from __future__ import annotations
 import io
 import json
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
+from numpy.typing import NDArray
 
 from ff3d.data import resolve_inside, scenes_dir
 from ff3d.errors import DataPathError, MeshError, SceneError
 from ff3d.geometry import transforms as tf
 from ff3d.geometry.bvh import MeshBVH, ObstacleSet
 from ff3d.geometry.cloud import CloudIndex
+from ff3d.geometry.primitives import box_triangles, cylinder_triangles
 from ff3d.geometry.transforms import FloatArray
 from ff3d.scene.model import ObstacleSpec, Scene
-from ff3d.scene.scans.obstacle import CloudObstacle, cloud_obstacle, empty_mesh, min_spot_margin
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from ff3d.scene.scans.obstacle import CloudObstacle
+
+
+@dataclass(frozen=True, eq=False)
+class Solid:
+    """One obstacle's triangles in its own frame: ``vertices`` (V, 3) m, ``faces`` (F, 3),
+    their BVH, and the trimesh mesh where trimesh made them (a sphere, a mesh file)."""
+
+    vertices: FloatArray
+    faces: NDArray[np.int64]
+    bvh: MeshBVH
+    spec_json: str
+    made_by_trimesh: Any = None
+
+    @property
+    def closed(self) -> bool:
+        """Watertight (a box or a cylinder is, by construction)."""
+        m = self.made_by_trimesh
+        return True if m is None else bool(m.is_watertight)
+
+    @property
+    def convex(self) -> bool:
+        """Convex (a box or a cylinder is, by construction)."""
+        m = self.made_by_trimesh
+        return True if m is None else bool(m.is_convex)
+
+    def mesh(self) -> trimesh.Trimesh:
+        """The trimesh mesh (made by trimesh's own functions for a box or a cylinder)."""
+        if self.made_by_trimesh is not None:
+            return self.made_by_trimesh
+        return _trimesh_primitive(self.spec_json)
 
 
 @lru_cache(maxsize=256)
-def _mesh_cached(
-    key: str, spec_json: str, base_dir: str | None, mesh_data: bytes | None
-) -> tuple[trimesh.Trimesh, MeshBVH]:
+def _trimesh_primitive(spec_json: str) -> trimesh.Trimesh:
+    import trimesh
+
     spec = json.loads(spec_json)
-    shape = spec["shape"]
-    if shape == "box":
-        mesh = trimesh.creation.box(extents=spec["size"])
-    elif shape == "cylinder":
-        mesh = trimesh.creation.cylinder(
+    if spec["shape"] == "box":
+        return trimesh.creation.box(extents=spec["size"])
+    if spec["shape"] == "cylinder":
+        return trimesh.creation.cylinder(
             radius=spec["size"][0], height=spec["size"][1], sections=spec["sections"]
         )
-    elif shape == "sphere":
-        # an icosphere whose edge length is about that of the requested sections
-        subdiv = int(np.clip(round(math.log2(max(spec["sections"], 8) / 5.0)), 1, 6))
-        mesh = trimesh.creation.icosphere(subdivisions=subdiv, radius=spec["size"][0])
+    # an icosphere whose edge length is about that of the requested sections
+    subdiv = int(np.clip(round(math.log2(max(spec["sections"], 8) / 5.0)), 1, 6))
+    return trimesh.creation.icosphere(subdivisions=subdiv, radius=spec["size"][0])
+
+
+def _mesh_file(spec: dict[str, Any], base_dir: str | None, mesh_data: bytes | None) -> Any:
+    import trimesh
+
+    if mesh_data is not None:
+        data, fmt = io.BytesIO(mesh_data), spec["mesh_format"]
     else:
-        if mesh_data is not None:
-            data, fmt = io.BytesIO(mesh_data), spec["mesh_format"]
-        else:
-            data, fmt = (
-                resolve_inside(
-                    Path(base_dir) if base_dir else scenes_dir(), spec["mesh_file"], "mesh file"
-                ),
-                None,
-            )
-        try:
-            loaded = (
-                trimesh.load(data, file_type=fmt, force="mesh")
-                if fmt
-                else trimesh.load(data, force="mesh")
-            )
-        except Exception as e:  # trimesh raises many types for unreadable files
-            raise MeshError(f"cannot read the mesh: {e}") from None
-        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-            raise MeshError("the file holds no triangles")
-        mesh = loaded.copy()
-        mesh.apply_scale(spec["mesh_scale"])
-    return mesh, MeshBVH.build(mesh.vertices, mesh.faces)
+        data, fmt = (
+            resolve_inside(
+                Path(base_dir) if base_dir else scenes_dir(), spec["mesh_file"], "mesh file"
+            ),
+            None,
+        )
+    try:
+        loaded = (
+            trimesh.load(data, file_type=fmt, force="mesh")
+            if fmt
+            else trimesh.load(data, force="mesh")
+        )
+    except Exception as e:  # trimesh raises many types for unreadable files
+        raise MeshError(f"cannot read the mesh: {e}") from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise MeshError("the file holds no triangles")
+    mesh = loaded.copy()
+    mesh.apply_scale(spec["mesh_scale"])
+    return mesh
 
 
-def obstacle_mesh(
-    spec: ObstacleSpec, base_dir: str | None = None, where: str = ""
-) -> tuple[trimesh.Trimesh, MeshBVH]:
-    """The obstacle's mesh in its own frame and its BVH (cached by geometry, not pose).
-    A cloud has none: :class:`SceneGeometry` holds its points and its fitted surface."""
+@lru_cache(maxsize=256)
+def _solid_cached(key: str, spec_json: str, base_dir: str | None, mesh_data: bytes | None) -> Solid:
+    spec = json.loads(spec_json)
+    shape, size = spec["shape"], spec["size"]
+    made = (
+        box_triangles(size)
+        if shape == "box"
+        else cylinder_triangles(size[0], size[1], spec["sections"])
+        if shape == "cylinder"
+        else None
+    )
+    if made is not None:
+        vertices, faces = made
+        return Solid(vertices, faces, MeshBVH.build(vertices, faces), spec_json)
+    mesh = (
+        _trimesh_primitive(spec_json)
+        if shape in ("box", "cylinder", "sphere")
+        else _mesh_file(spec, base_dir, mesh_data)
+    )
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    return Solid(vertices, np.asarray(mesh.faces, dtype=np.int64),
+                 MeshBVH.build(mesh.vertices, mesh.faces), spec_json, mesh)  # fmt: skip
+
+
+def obstacle_solid(spec: ObstacleSpec, base_dir: str | None = None, where: str = "") -> Solid:
+    """The obstacle's triangles in its own frame and their BVH (cached by geometry, not
+    pose). A cloud has none: :class:`SceneGeometry` holds its points and its fitted
+    surface."""
     if spec.cloud is not None:
         raise SceneError(
             where or f"obstacle {spec.name!r}",
@@ -89,11 +155,21 @@ def obstacle_mesh(
         }
     )
     try:
-        return _mesh_cached(
+        return _solid_cached(
             spec.geometry_key(), spec_json, base_dir if spec.mesh_file else None, spec.mesh_data
         )
     except (MeshError, DataPathError) as e:
         raise SceneError(where or f"obstacle {spec.name!r}", str(e)) from None
+
+
+def obstacle_mesh(
+    spec: ObstacleSpec, base_dir: str | None = None, where: str = ""
+) -> tuple[trimesh.Trimesh, MeshBVH]:
+    """The obstacle's trimesh mesh in its own frame and its BVH (cached by geometry, not
+    pose). A cloud has none: :class:`SceneGeometry` holds its points and its fitted
+    surface."""
+    solid = obstacle_solid(spec, base_dir, where)
+    return solid.mesh(), solid.bvh
 
 
 class SceneGeometry:
@@ -107,28 +183,30 @@ class SceneGeometry:
 
     def __init__(self, scene: Scene):
         self.scene = scene
-        meshes: list[trimesh.Trimesh] = []
+        self.solids: list[Solid | None] = []  # None for a cloud
         bvhs: list[MeshBVH | CloudIndex] = []
         surfaces: list[MeshBVH | CloudIndex] = []
         self.clouds: list[CloudObstacle | None] = []
+        self._meshes: list[trimesh.Trimesh] | None = None
         for i, o in enumerate(scene.obstacles):
             if o.cloud is not None:
+                from ff3d.scene.scans.obstacle import cloud_obstacle
+
                 c = cloud_obstacle(
                     o.cloud, scene.base_dir or scenes_dir(), work_surface=o.work_surface,
                     T_world_cloud=o.T_world_obstacle,
                     robot_at=scene.robot.T_world_base[:3, 3], where=f"obstacles[{i}].cloud",
                 )  # fmt: skip
                 self.clouds.append(c)
-                meshes.append(c.surface.mesh if c.surface is not None else empty_mesh())
+                self.solids.append(None)
                 bvhs.append(c.index)
                 surfaces.append(c.surface_bvh if c.surface_bvh is not None else c.index)
                 continue
-            m, b = obstacle_mesh(o, scene.base_dir, f"obstacles[{i}].mesh")
-            meshes.append(m)
-            bvhs.append(b)
-            surfaces.append(b)
+            solid = obstacle_solid(o, scene.base_dir, f"obstacles[{i}].mesh")
+            self.solids.append(solid)
+            bvhs.append(solid.bvh)
+            surfaces.append(solid.bvh)
             self.clouds.append(None)
-        self.meshes: list[trimesh.Trimesh] = meshes
         names = [o.name for o in scene.obstacles]
         Ts = np.array([o.T_world_obstacle for o in scene.obstacles]).reshape(-1, 4, 4)
         self.obstacles = ObstacleSet.from_bvhs(names, bvhs, Ts)
@@ -138,6 +216,23 @@ class SceneGeometry:
             else ObstacleSet.from_bvhs(names, surfaces, Ts)
         )
         self._check_painted_cloud()
+
+    @property
+    def meshes(self) -> list[trimesh.Trimesh]:
+        """Each obstacle's trimesh mesh in its own frame (a cloud's: its fitted work surface,
+        else an empty mesh), made when first asked for."""
+        if self._meshes is None:
+            from ff3d.scene.scans.obstacle import empty_mesh
+
+            self._meshes = [
+                s.mesh()
+                if s is not None
+                else c.surface.mesh
+                if c is not None and c.surface is not None
+                else empty_mesh()
+                for s, c in zip(self.solids, self.clouds)
+            ]
+        return self._meshes
 
     def _check_painted_cloud(self) -> None:
         """A painted cloud inflated by its margin must stay outside the stream's field at
@@ -149,6 +244,8 @@ class SceneGeometry:
         stream = [f for f in scene.fields if f.link == "stream"]
         if c is None or not stream or not scene.planner.fields:
             return
+        from ff3d.scene.scans.obstacle import min_spot_margin
+
         k = max(f.kp + (f.er if f.er_mode == "fixed" else 1.0) for f in stream)
         need = min_spot_margin(scene.stream.length_range_m[0], k, c.index.margin)
         if scene.stream.spot_margin_m < need:
@@ -162,6 +259,7 @@ class SceneGeometry:
             )
 
     def world_mesh(self, i: int) -> trimesh.Trimesh:
+        """Obstacle ``i``'s trimesh mesh in the world (a copy)."""
         m = self.meshes[i].copy()
         m.apply_transform(self.scene.obstacles[i].T_world_obstacle)
         return m

@@ -34,7 +34,9 @@ from ff3d.scene.model import (
 )
 from ff3d.scene.params import PARAMS, group
 from ff3d.scene.parse import parse_scene
+from ff3d.scene.reader import MAX_TEXT_BYTES, read_json, read_yaml
 from ff3d.scene.scans.section import cloud_doc
+from ff3d.scene.stations import faces_facing_doc, stations_doc
 
 
 def upgrade_v1(doc: Mapping[str, Any]) -> dict[str, Any]:
@@ -130,6 +132,8 @@ def _coverage_doc(coverage: CoverageSpec) -> dict[str, Any]:
         d["region"] = [list(p) for p in coverage.region]
     elif coverage.face is not None:
         d["face"] = coverage.face
+    elif coverage.faces_facing is not None:
+        d["faces_facing"] = faces_facing_doc(coverage.faces_facing)
     else:
         d["faces"] = list(coverage.faces)
     if coverage.direction is not None:
@@ -149,27 +153,42 @@ def _coverage_doc(coverage: CoverageSpec) -> dict[str, Any]:
 
 def load_scene(path: str | Path) -> Scene:
     """Read a scene file (``.yaml``, ``.yml`` or ``.json``); mesh files are looked up
-    beside it and may not leave its folder."""
+    beside it and may not leave its folder. The text is read as :mod:`ff3d.scene.reader`
+    says (caps on size, depth and aliases; a key twice refused)."""
     p = Path(path)
     if not p.is_file():
         raise SceneError("", f"no such scene file: {p}", str(p))
-    text = p.read_text()
-    try:
-        doc = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (yaml.YAMLError, json.JSONDecodeError) as e:
+    size = p.stat().st_size
+    if size > MAX_TEXT_BYTES:
         raise SceneError(
-            "", f"not valid {'JSON' if p.suffix.lower() == '.json' else 'YAML'}: {e}", str(p)
-        ) from None
-    return scene_from_dict(doc, source=str(p), base_dir=p.resolve().parent)
+            "", f"the file is {size:,} bytes; at most {MAX_TEXT_BYTES:,} are read", str(p)
+        )
+    text = decoded(p.read_bytes(), str(p))
+    read = read_json if p.suffix.lower() == ".json" else read_yaml
+    return scene_from_dict(read(text, str(p)), source=str(p), base_dir=p.resolve().parent)
+
+
+def decoded(data: bytes, source: str) -> str:
+    """Scene text from its bytes (UTF-8, a byte-order mark allowed).
+
+    Raises:
+        SceneError: not UTF-8 (the line and column of the first bad byte).
+    """
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        column = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        raise SceneError(
+            "", f"not a text file (UTF-8): byte {e.start} (line {line}, column {column}) "
+            f"is {data[e.start : e.start + 1]!r}", source,
+        ) from None  # fmt: skip
 
 
 def parse_scene_text(text: str, *, source: str = "<upload>", base_dir: Path | None = None) -> Scene:
-    """Parse scene YAML or JSON text (an upload or a request body)."""
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise SceneError("", f"not valid YAML or JSON: {e}", source) from None
-    return scene_from_dict(doc, source=source, base_dir=base_dir)
+    """Parse scene YAML or JSON text (an upload or a request body), as
+    :func:`ff3d.scene.reader.read_yaml` reads it."""
+    return scene_from_dict(read_yaml(text, source), source=source, base_dir=base_dir)
 
 
 def scene_to_dict(scene: Scene) -> dict[str, Any]:
@@ -187,6 +206,8 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
     }
     if scene.path is not None:
         doc["path"] = _path_doc(scene.path)
+    if scene.stations is not None:
+        doc["stations"] = stations_doc(scene.stations)
     if export_doc(scene.export):
         doc["export"] = export_doc(scene.export)
     return doc

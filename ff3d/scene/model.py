@@ -21,6 +21,7 @@ from ff3d.errors import SceneError
 from ff3d.geometry.transforms import FloatArray
 from ff3d.scene.export_spec import ExportSpec
 from ff3d.scene.scans.spec import CloudSpec
+from ff3d.scene.stations import FacesFacing, StationsSpec
 
 FORMAT = "ff3d-scene/2"
 MM = 1e-3
@@ -379,7 +380,7 @@ CYLINDER_FACES = ("side", "top", "bottom")
 class CoverageSpec:
     """A coverage path: raster passes over a region of the work surface (docs/coverage.md).
 
-    The region is exactly one of ``region``, ``face`` and ``faces``.
+    The region is exactly one of ``region``, ``face``, ``faces`` and ``faces_facing``.
 
     Attributes:
         region: a polygon of points on the surface (world, m), at least 3, in order.
@@ -387,6 +388,7 @@ class CoverageSpec:
             or ``bottom`` of a cylinder.
         faces: indices of the surface mesh's triangles (as drawn: primitives are
             tessellated), sliced by parallel planes.
+        faces_facing: every triangle facing one way, split into patches (several rasters).
         direction: the passes run along this world vector (projected onto the surface),
             or, on a cylinder's side, ``"along"`` its axis or ``"around"`` it. None with
             ``angle_rad`` None: along the region's longest extent.
@@ -406,6 +408,7 @@ class CoverageSpec:
     region: tuple[tuple[float, ...], ...] = ()
     face: str | None = None
     faces: tuple[int, ...] = ()
+    faces_facing: FacesFacing | None = None
     direction: tuple[float, ...] | str | None = None
     angle_rad: float | None = None
     spacing_m: float | None = None
@@ -463,6 +466,7 @@ class Scene:
     obstacles: tuple[ObstacleSpec, ...] = ()
     path: PathSpec | None = None
     spray: SprayConfig = field(default_factory=SprayConfig)
+    stations: StationsSpec | None = None  # where the base may stand (ff3d.stations)
     export: ExportSpec = field(default_factory=ExportSpec)
     source: str | None = None  # the file it came from, for messages
     base_dir: str | None = None  # where its mesh files are

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from ff3d.errors import SceneError
+from ff3d.errors import SceneError, shown
 from ff3d.scene.model import (
     MAX_STEPS,
     FieldConfig,
@@ -40,6 +40,16 @@ _CONFIG: dict[str, type] = {
     "fields": FieldConfig,
     "spray": SprayConfig,
 }
+
+
+def to_float(value: int | float) -> float:
+    """``float(value)``; an integer beyond float64's range (``10**400``, which ``float``
+    refuses with an OverflowError) is an infinity of its sign, so that the range checks
+    refuse it as not finite."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,16 +142,16 @@ class Param:
 
         if self.kind == "bool":
             if not isinstance(value, bool):
-                fail(f"expected true or false, got {value!r}")
+                fail(f"expected true or false, got {shown(value)}")
             return bool(value)
         if self.kind == "choice":
             if not isinstance(value, str) or value not in self.choices:
-                fail(f"must be one of {', '.join(self.choices)}; got {value!r}")
+                fail(f"must be one of {', '.join(self.choices)}; got {shown(value)}")
             return str(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(f"expected a number, got {value!r}")
-        shown = float(value)
-        x = self.from_display(shown) if display else shown
+            fail(f"expected a number, got {shown(value)}")
+        given = to_float(value)
+        x = self.from_display(given) if display else given
         scale = self.display_scale if display else 1.0
         unit = f" {self.shown_unit if display else self.unit}".rstrip()
 
@@ -149,9 +159,9 @@ class Param:
             return f"{v * scale:g}{unit}"
 
         if not math.isfinite(x):
-            fail(f"must be finite, got {value!r}")
+            fail(f"must be finite, got {shown(value)}")
         if self.kind == "int" and x != int(x):
-            fail(f"expected an integer, got {value!r}")
+            fail(f"expected an integer, got {shown(value)}")
         if self.lo is not None and (x <= self.lo if self.lo_open else x < self.lo):
             fail(f"must be {'>' if self.lo_open else '>='} {q(self.lo)}, got {q(x)}")
         if self.hi is not None and x > self.hi:

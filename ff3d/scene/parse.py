@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ff3d.data import STAGED, MeshSearch, list_robots, resolve_inside, robot_urdf, scenes_dir
-from ff3d.errors import DataPathError, RobotModelError, SceneError
+from ff3d.errors import DataPathError, RobotModelError, SceneError, shown
 from ff3d.kinematics.arm import mid_range
 from ff3d.kinematics.robot import stage_inline_robot, stage_urdf_file
 from ff3d.scene.document import FORMAT_V1, Doc, read_pose, read_vector
@@ -43,6 +43,10 @@ from ff3d.scene.model import (
 from ff3d.scene.params import group, param
 from ff3d.scene.robot_setup import default_fields, setup_robot
 from ff3d.scene.scans.section import parse_cloud
+from ff3d.scene.stations_parse import parse_faces_facing, parse_stations
+
+#: The longest description a scene takes (characters).
+MAX_DESCRIPTION = 100_000
 
 
 def _parse_robot(r: Doc, base: Path) -> RobotSetup:
@@ -60,7 +64,7 @@ def _parse_robot(r: Doc, base: Path) -> RobotSetup:
         where, kw = "urdf", _robot_file(r, base)
     tip = r.raw("tip", None)
     if tip is not None and (not isinstance(tip, str) or not tip):
-        r.fail("tip", f"expected a link name, got {tip!r}")
+        r.fail("tip", f"expected a link name, got {shown(tip)}")
     setup = RobotSetup(
         **kw, tip=tip, T_world_base=read_pose(r, "base"), T_flange_nozzle=read_pose(r, "tool")
     )
@@ -166,28 +170,7 @@ def _parse_obstacle(d: Doc, base_dir: Path | None, seen: set[str]) -> ObstacleSp
     elif kind == "cloud":
         kw = parse_cloud(g, base_dir or scenes_dir(), d)  # docs/scans.md; its pose too
     else:
-        kw["mesh_scale"] = g.number("scale", 1.0, lo=0, lo_open=True)
-        if g.has("data"):
-            raw = g.raw("data")
-            if not isinstance(raw, str):
-                g.fail("data", "expected base64 text")
-            try:
-                kw["mesh_data"] = base64.b64decode(raw, validate=True)
-            except (binascii.Error, ValueError):
-                g.fail("data", "not valid base64")
-            kw["mesh_format"] = g.string("format", choices=MESH_FORMATS)
-        else:
-            fn = g.string("file")
-            ext = fn.rsplit(".", 1)[-1].lower()
-            if ext not in MESH_FORMATS:
-                g.fail(
-                    "file", f"unsupported mesh format .{ext}; use one of {', '.join(MESH_FORMATS)}"
-                )
-            try:
-                resolve_inside(base_dir or scenes_dir(), fn, "mesh file")
-            except DataPathError as e:
-                g.fail("file", str(e))
-            kw["mesh_file"] = fn
+        kw = _parse_mesh(g, base_dir)
     g.done()
     spec = ObstacleSpec(
         name=name,
@@ -201,6 +184,32 @@ def _parse_obstacle(d: Doc, base_dir: Path | None, seen: set[str]) -> ObstacleSp
         d.fail("color", f"RGB components must be in [0, 1], got {list(spec.color)}")
     d.done()
     return spec
+
+
+def _parse_mesh(g: Doc, base_dir: Path | None) -> dict[str, Any]:
+    """An obstacle's ``mesh`` section: its scale and its data (base64 with a format) or
+    file (inside the scene's folder); the ObstacleSpec fields."""
+    kw: dict[str, Any] = {"mesh_scale": g.number("scale", 1.0, lo=0, lo_open=True)}
+    if g.has("data"):
+        raw = g.raw("data")
+        if not isinstance(raw, str):
+            g.fail("data", "expected base64 text")
+        try:
+            kw["mesh_data"] = base64.b64decode(raw, validate=True)
+        except (binascii.Error, ValueError):
+            g.fail("data", "not valid base64")
+        kw["mesh_format"] = g.string("format", choices=MESH_FORMATS)
+        return kw
+    fn = g.string("file")
+    ext = fn.rsplit(".", 1)[-1].lower()
+    if ext not in MESH_FORMATS:
+        g.fail("file", f"unsupported mesh format .{ext}; use one of {', '.join(MESH_FORMATS)}")
+    try:
+        resolve_inside(base_dir or scenes_dir(), fn, "mesh file")
+    except DataPathError as e:
+        g.fail("file", str(e))
+    kw["mesh_file"] = fn
+    return kw
 
 
 def _parse_field(d: Doc, seen: set[str]) -> FieldConfig:
@@ -226,11 +235,13 @@ def parse_scene(doc: Any, source: str | None, base: Path) -> Scene:
     d = Doc(doc, "", source)
     fmt = d.raw("format", FORMAT)
     if fmt != FORMAT:
-        d.fail("format", f"expected {FORMAT!r} (or {FORMAT_V1!r}), got {fmt!r}")
+        d.fail("format", f"expected {FORMAT!r} (or {FORMAT_V1!r}), got {shown(fmt)}")
     name = d.string("name")
     description = d.raw("description", "")
     if not isinstance(description, str):
         d.fail("description", "expected text")
+    if len(description) > MAX_DESCRIPTION:
+        d.fail("description", f"at most {MAX_DESCRIPTION:,} characters, got {len(description):,}")
 
     robot = _parse_robot(d.sub("robot"), base)
 
@@ -245,6 +256,7 @@ def parse_scene(doc: Any, source: str | None, base: Path) -> Scene:
     fields = _parse_fields(d, robot)
     obstacles = _parse_obstacles(d, base)
 
+    stations = parse_stations(d.sub("stations")) if d.has("stations") else None
     path = None
     if d.has("path"):
         path = _parse_path(d.sub("path"), obstacles)
@@ -262,6 +274,7 @@ def parse_scene(doc: Any, source: str | None, base: Path) -> Scene:
         obstacles=obstacles,
         path=path,
         spray=spray,
+        stations=stations,
         export=export,
         source=source,
         base_dir=str(base),
@@ -276,8 +289,10 @@ def _parse_fields(d: Doc, robot: RobotSetup) -> tuple[FieldConfig, ...]:
         d.used.add("fields")
         return default_fields(robot)
     raw = d.raw("fields")
+    if raw == "derived":  # every link's field derived, the paper's Denso too
+        return default_fields(robot, derive=True)
     if not isinstance(raw, list) or not raw:
-        d.fail("fields", "expected a non-empty list of protected links")
+        d.fail("fields", "expected a non-empty list of protected links, or derived")
     seen: set[str] = set()
     return tuple(_parse_field(Doc(x, f"fields[{i}]", d.source), seen) for i, x in enumerate(raw))
 
@@ -336,7 +351,7 @@ def _parse_path(d: Doc, obstacles: tuple[ObstacleSpec, ...]) -> PathSpec:
     if not isinstance(raw, list) or len(raw) < 2:
         d.fail(
             "waypoints",
-            f"need at least 2 waypoints, got {len(raw) if isinstance(raw, list) else raw!r}",
+            f"need at least 2 waypoints, got {len(raw) if isinstance(raw, list) else shown(raw)}",
         )
     if len(raw) > MAX_WAYPOINTS:
         d.fail("waypoints", f"at most {MAX_WAYPOINTS} waypoints, got {len(raw)}")
@@ -410,12 +425,13 @@ def _auto_or_number(c: Doc, key: str, *, lo: float, hi: float, lo_open: bool) ->
 def _parse_coverage(c: Doc, surface: ObstacleSpec) -> CoverageSpec:
     """``path.coverage``; what needs the geometry (points on the surface, triangle
     indices in range) is checked when the path is built (:mod:`ff3d.coverage.patches`)."""
-    kinds = [k for k in ("region", "face", "faces") if c.has(k)]
+    kinds = [k for k in ("region", "face", "faces", "faces_facing") if c.has(k)]
     if len(kinds) != 1:
         c.fail(
             "",
             "give exactly one of region (a polygon of points on the surface), face (a "
-            f"whole face of a primitive) or faces (triangle indices); got {kinds or 'none'}",
+            "whole face of a primitive), faces (triangle indices) or faces_facing (every "
+            f"triangle facing one way); got {kinds or 'none'}",
         )
     kw: dict[str, Any] = {}
     if kinds == ["region"]:
@@ -425,6 +441,8 @@ def _parse_coverage(c: Doc, surface: ObstacleSpec) -> CoverageSpec:
         if names is None:
             c.fail("face", f"a {surface.shape} has no named faces; give region or faces")
         kw["face"] = c.string("face", choices=names)
+    elif kinds == ["faces_facing"]:
+        kw["faces_facing"] = parse_faces_facing(c.sub("faces_facing"))
     else:
         kw["faces"] = _coverage_faces(c)
     if c.has("direction") and c.has("angle_rad"):
@@ -457,7 +475,7 @@ def _parse_coverage(c: Doc, surface: ObstacleSpec) -> CoverageSpec:
 def _coverage_region(c: Doc) -> tuple[tuple[float, ...], ...]:
     raw = c.raw("region")
     if not isinstance(raw, list) or len(raw) < 3:
-        c.fail("region", f"a polygon needs at least 3 points, got {raw!r}")
+        c.fail("region", f"a polygon needs at least 3 points, got {shown(raw)}")
     if len(raw) > MAX_WAYPOINTS:
         c.fail("region", f"at most {MAX_WAYPOINTS} points, got {len(raw)}")
     pts = [read_vector(x, 3, c.path(f"region[{i}]"), c.source) for i, x in enumerate(raw)]
@@ -471,11 +489,11 @@ def _coverage_region(c: Doc) -> tuple[tuple[float, ...], ...]:
 def _coverage_faces(c: Doc) -> tuple[int, ...]:
     raw = c.raw("faces")
     if not isinstance(raw, list) or not raw:
-        c.fail("faces", f"expected a non-empty list of triangle indices, got {raw!r}")
+        c.fail("faces", f"expected a non-empty list of triangle indices, got {shown(raw)}")
     seen: set[int] = set()
     for i, x in enumerate(raw):
         if isinstance(x, bool) or not isinstance(x, int) or x < 0:
-            c.fail(f"faces[{i}]", f"expected a triangle index (an integer >= 0), got {x!r}")
+            c.fail(f"faces[{i}]", f"expected a triangle index (an integer >= 0), got {shown(x)}")
         if x in seen:
             c.fail(f"faces[{i}]", f"triangle {x} is listed twice")
         seen.add(x)

@@ -32,20 +32,27 @@ def setup_robot(setup: RobotSetup) -> Robot:
 PAPER_ROBOT = "denso_vs6556"
 
 
-def default_fields(setup: RobotSetup) -> tuple[FieldConfig, ...]:
+def default_fields(setup: RobotSetup, *, derive: bool = False) -> tuple[FieldConfig, ...]:
     """The protected links of a scene that lists none: for the paper's Denso VS-6556 the
-    paper's three (section 4, with the forearm decision of docs/method-decisions.md),
-    for any other arm the stream and the derived forearm and upper arm
-    (:func:`protected_links`) with the paper's force-law values."""
+    paper's three (section 4, with the forearm decision of docs/method-decisions.md)
+    unless ``derive`` (a scene's ``fields: derived``); for any other arm the stream and
+    every derived link (:func:`protected_links`: forearm, upper arm, wrist, flange and
+    the tool) with the arm links' force-law values (Kf 20, Kp 1.1; Er 0.15, or the
+    wrist's, flange's and tool's own shell)."""
     paper = paper_fields()
-    if setup.urdf == PAPER_ROBOT and setup.tip is None:
+    if setup.urdf == PAPER_ROBOT and setup.tip is None and not derive:
         return paper
     law = {f.name: f for f in paper}
-    derived = protected_links(setup_robot(setup)).links
-    return (law["stream"],) + tuple(
-        dataclasses.replace(law[d.name], link=d.link, p1=d.p1, p2=d.p2, transfer=d.transfer)
-        for d in derived
-    )
+    arm = law["forearm"]
+    derived = protected_links(setup_robot(setup), T_flange_nozzle=setup.T_flange_nozzle).links
+    fields = [law["stream"]]
+    for d in derived:
+        f = dataclasses.replace(law.get(d.name, arm), name=d.name, link=d.link, p1=d.p1, p2=d.p2,
+                                transfer=d.transfer)  # fmt: skip
+        if d.er is not None and d.kp is not None:  # the wrist's, flange's, tool's own law
+            f = dataclasses.replace(f, kp=d.kp, er=round(d.er, 6))
+        fields.append(f)
+    return tuple(fields)  # fmt: skip
 
 
 def scene_with_robot(scene: Scene, urdf: str, inline: InlineRobot | None = None) -> Scene:

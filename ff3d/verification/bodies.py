@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import trimesh
 from numpy.typing import NDArray
 
 from ff3d.geometry.transforms import FloatArray
+from ff3d.kinematics.robot import Robot
 from ff3d.planning.trajectory import PreparedPlan, Trajectory
 
 MM = 1e-3
@@ -140,6 +140,8 @@ class Shape:
 
 @lru_cache(maxsize=64)
 def _robot_mesh(path: Path, scale: tuple[float, ...]) -> tuple[FloatArray, NDArray[np.int64]]:
+    import trimesh  # only a robot with mesh collision geometry needs it
+
     m = trimesh.load(str(path), force="mesh")
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
         raise ValueError(f"{path}: robot collision mesh holds no triangles")
@@ -240,7 +242,16 @@ def bodies(prep: PreparedPlan, inp: Inputs) -> Bodies:
     """The links' collision shapes (one body per link, chain order), the tool capsule
     from the flange to the nozzle (when the tool offset is long enough to be one), and the
     stream: a capsule about the segment nozzle -> (spot - stop along the stream)."""
-    robot = prep.robot
+    names, shapes, link, T_ls = robot_bodies(prep.robot, prep.scene.robot.T_flange_nozzle)
+    names.append("stream")
+    return Bodies(names, shapes, link, T_ls, _stream(inp, body=len(names) - 1))
+
+
+def robot_bodies(
+    robot: Robot, T_flange_nozzle: FloatArray
+) -> tuple[list[str], list[Shape], list[int], list[FloatArray]]:
+    """The robot's bodies (:func:`bodies` without the stream): their names, shapes, the
+    link each shape is fixed to and its pose there."""
     names: list[str] = []
     shapes, link, T_ls = [], [], []
     for cs in robot.collision:
@@ -250,7 +261,7 @@ def bodies(prep: PreparedPlan, inp: Inputs) -> Bodies:
         shapes.append(robot_shape(names.index(name), cs.kind, cs.size, cs.mesh_path))
         link.append(cs.link)
         T_ls.append(np.asarray(cs.T_link_shape, dtype=np.float64))
-    t_tool = np.asarray(prep.scene.robot.T_flange_nozzle, dtype=np.float64)[:3, 3]
+    t_tool = np.asarray(T_flange_nozzle, dtype=np.float64)[:3, 3]
     tool_len = float(np.linalg.norm(t_tool))
     if tool_len > TOOL_MIN_LENGTH_M:
         names.append("tool")
@@ -260,8 +271,7 @@ def bodies(prep: PreparedPlan, inp: Inputs) -> Bodies:
         T_tool[:3, :3] = frames_along(t_tool / tool_len)[0]
         T_tool[:3, 3] = 0.5 * t_tool
         T_ls.append(T_tool)
-    names.append("stream")
-    return Bodies(names, shapes, link, T_ls, _stream(inp, body=len(names) - 1))
+    return names, shapes, link, T_ls
 
 
 def _stream(inp: Inputs, *, body: int) -> Stream:
@@ -344,6 +354,18 @@ def minima(b: Bodies, n_obstacles: int, by_class: FloatArray, arg: NDArray[np.in
         nearest_body=np.where(found, shape_body[safe // max(n_obstacles, 1)], -1),
         nearest_obstacle=np.where(found, safe % max(n_obstacles, 1), -1).astype(np.int64),
     )
+
+
+@dataclass(eq=False)
+class Found:
+    """What a check found: ``by_class`` (C, T) each class's smallest distance and ``arg``
+    (C, T) its pair (``shape * O + obstacle``, -1 none); ``hits`` the colliding
+    ``(step, shape, obstacle, distance)``; ``queries`` the FCL distance queries made."""
+
+    by_class: FloatArray
+    arg: NDArray[np.int64]
+    hits: list[tuple[int, int, int, float]]
+    queries: int
 
 
 def intervals(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:

@@ -61,6 +61,7 @@ from ff3d.geometry.bvh import MeshBVH, ObstacleSet
 from ff3d.geometry.cloud import CloudIndex
 from ff3d.geometry.transforms import FloatArray
 from ff3d.planning.trajectory import PreparedPlan, Trajectory, Verification
+from ff3d.scene import SceneGeometry
 from ff3d.verification.bodies import (
     CLASS_NAMES,
     CONTACT_TOL_M,
@@ -72,6 +73,7 @@ from ff3d.verification.bodies import (
     TOOL_MIN_LENGTH_M,
     TOOL_RADIUS_M,
     Bodies,
+    Found,
     Inputs,
     bodies,
     checked_inputs,
@@ -80,7 +82,6 @@ from ff3d.verification.bodies import (
     minima,
 )
 from ff3d.verification.clearance import clearance_steps_nb
-from ff3d.verification.fcl import FclScene, Found, reference_distances, resolve_events
 
 #: A joint beyond its limit by more than this is a violation (rad).
 JOINT_LIMIT_TOL_RAD = 1e-9
@@ -140,6 +141,8 @@ def verify_reference(
     """:func:`verify` done with FCL alone, pair by pair and step by step (the plain twin
     the tests hold the fast check to, and round one's check). ``exhaustive``: every
     (shape, obstacle) pair at every step, no branch and bound."""
+    from ff3d.verification.fcl import reference_distances
+
     t0 = time.perf_counter()
     inp = checked_inputs(traj, prep, stream_stop_m)
     b = bodies(prep, inp)
@@ -193,8 +196,8 @@ def _fast_distances(prep: PreparedPlan, inp: Inputs, b: Bodies) -> Found:
     arg = np.full((C, T), -1, dtype=np.int64)
     if not (T and O):
         return Found(by_class, arg, [], 0)
-    body_args = _body_args(b)
-    obstacle_args = _obstacle_args(prep)
+    bargs = body_args(b)
+    oargs = obstacle_args(prep.geometry)
     state = (
         np.full((S, O), -np.inf),  # each pair's lower bound of its distance
         np.full((S, O), -1, dtype=np.int64),  # its inside state (unknown)
@@ -217,13 +220,13 @@ def _fast_distances(prep: PreparedPlan, inp: Inputs, b: Bodies) -> Found:
         )
         n_ev = clearance_steps_nb(
             kin,
-            body_args,
+            bargs,
             inp.q[k0:k1],
             inp.nozzle[k0:k1],
             inp.spot[k0:k1],
             inp.stop,
             inp.painted[k0:k1],
-            obstacle_args,
+            oargs,
             k0,
             CONTACT_TOL_M,
             state,
@@ -242,6 +245,8 @@ def _merge_events(
 ) -> list[tuple[int, int, int, float]]:  # fmt: skip
     """FCL's verdict on the reported pairs, merged into each class's minimum (in place);
     the colliding ``(step, shape, obstacle, distance)``."""
+    from ff3d.verification.fcl import FclScene, resolve_events  # FCL only where contacts are
+
     fs = FclScene(prep, b)
     O = len(fs)
     shapes = b.all_shapes
@@ -258,7 +263,7 @@ def _merge_events(
     return hits
 
 
-def _body_args(b: Bodies) -> tuple:
+def body_args(b: Bodies) -> tuple:
     """The bodies for :func:`ff3d.verification.clearance.clearance_steps_nb`: ``(kind (S,), h (S,
     3), cls (S,), center (S, 3), ref (S, 3), mesh_index (S,), meshes, link (S-1,), T_ls
     (S-1, 4, 4), bound_r (S,))``."""
@@ -305,19 +310,19 @@ def _mesh_bvh(s: Any) -> MeshBVH:
     return bvh
 
 
-def _obstacle_args(prep: PreparedPlan) -> tuple:
-    """The obstacles for :func:`ff3d.geometry.distance.clearance_steps_nb` (the planner's BVHs,
-    at the scene's poses): ``(Ts_obs_world, root, tri_offset, tri_end, tris, node_box,
-    node_first, node_count, closed, convex, verts, vert_offset)``."""
-    obs = prep.geometry.obstacles
+def obstacle_args(geometry: SceneGeometry) -> tuple:
+    """The obstacles for :func:`ff3d.verification.clearance.clearance_steps_nb` (the planner's
+    BVHs, at the scene's poses): ``(Ts_obs_world, root, tri_offset, tri_end, tris,
+    node_box, node_first, node_count, closed, convex, verts, vert_offset)``, then the
+    clouds' eight arrays."""
+    obs = geometry.obstacles
     cloud = obs.clouds[0] >= 0  # a cloud's slot: no triangles, its inflated box as root
-    meshes = [None if c else m for m, c in zip(prep.geometry.meshes, cloud)]
+    solids = [None if c else m for m, c in zip(geometry.solids, cloud)]
     tri_end = np.append(obs.tri_offset[1:], obs.n_triangles).astype(np.int64)
-    closed = np.array([m is not None and bool(m.is_watertight) for m in meshes], dtype=np.bool_)
-    convex = np.array([m is not None and bool(m.is_convex) for m in meshes], dtype=np.bool_)
+    closed = np.array([m is not None and m.closed for m in solids], dtype=np.bool_)
+    convex = np.array([m is not None and m.convex for m in solids], dtype=np.bool_)
     verts = [
-        np.asarray(m.vertices, dtype=np.float64) if c and m is not None else np.zeros((0, 3))
-        for m, c in zip(meshes, convex)
+        m.vertices if c and m is not None else np.zeros((0, 3)) for m, c in zip(solids, convex)
     ]
     vert_offset = np.concatenate([[0], np.cumsum([len(v) for v in verts])]).astype(np.int64)
     node_box = obs.node_box
@@ -407,8 +412,10 @@ __all__ = [
     "STREAM_RADIUS_M",
     "TOOL_MIN_LENGTH_M",
     "TOOL_RADIUS_M",
+    "body_args",
     "joint_limit_violations",
     "joint_speed_violations",
+    "obstacle_args",
     "verify",
     "verify_inputs",
     "verify_reference",

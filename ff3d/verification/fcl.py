@@ -43,6 +43,7 @@ from ff3d.verification.bodies import (
     STREAM_SURFACE,
     WINDING_INSIDE,
     Bodies,
+    Found,
     Inputs,
     Shape,
     class_search_start,
@@ -345,18 +346,6 @@ def _world_bounds(
 
 # ---------------------------------------------------------------------------------------
 # the twin: every step through FCL
-
-
-@dataclass(eq=False)
-class Found:
-    """What a check found: ``by_class`` (C, T) each class's smallest distance and ``arg``
-    (C, T) its pair (``shape * O + obstacle``, -1 none); ``hits`` the colliding
-    ``(step, shape, obstacle, distance)``; ``queries`` the FCL distance queries made."""
-
-    by_class: FloatArray
-    arg: NDArray[np.int64]
-    hits: list[tuple[int, int, int, float]]
-    queries: int
 
 
 def reference_distances(

@@ -105,12 +105,13 @@ def _field(obstacles, P1, P2, law, prev=None, on=True, hint=(-1, -1)):
     P1, P2 = np.asarray(P1, dtype=np.float64), np.asarray(P2, dtype=np.float64)
     cx, er, o, pushes = field_force_nb(
         P1, P2, law, prev_P1, prev is not None, 0.1, on, obstacles.kernel_args(), hints, 0,
-        stack, point, force,
+        stack, obstacles.work(), point, force,
     )  # fmt: skip
     assert hints[0, 0] == o  # the warm start follows the query
     return cx, er, o, pushes, point, force
 
 
+@pytest.mark.slow  # the field kernel called from Python: its own specialisation compiled once
 def test_compiled_field_is_the_query_the_law_and_eq8(rng: np.random.Generator) -> None:
     prep = prepare(load_scene(scene_file("case1_ceiling")))
     obstacles = prep.geometry.obstacles

@@ -24,23 +24,10 @@ from ff3d.errors import InputError, MeshError, SceneError
 from ff3d.geometry.mesh_check import check_mesh_bytes
 from ff3d.planning.planner import prepare
 from ff3d.scene import scene_from_dict
-from tests.fuzzing import SETTINGS, at, json_values, paths, replace_or_delete
+from tests.fuzzing import SETTINGS, SMALL_SCENE, at, json_values, paths, replace_or_delete
 
-#: A small scene (a ceiling, a duct, 0.2 m of path) and the paper's case 1.
-SMALL: dict[str, Any] = {
-    "name": "fuzz",
-    "robot": {"base": {"xyz": [0.0, 0.0, 2.0]}, "home": [0.0, 0.0, 1.5708, 0.0, -1.5708, 0.0]},
-    "stream": {"length_m": 0.3},
-    "planner": {"speed_mps": 0.03, "dt_s": 0.1},
-    "obstacles": [
-        {"name": "ceiling", "box": {"size": [3.0, 3.0, 0.2]}, "pose": {"xyz": [0.3, 0.0, 3.07]},
-         "work_surface": True},
-        {"name": "duct", "cylinder": {"radius": 0.12, "length": 3.0},
-         "pose": {"xyz": [0.3, -0.45, 2.8], "rpy": [0.0, 1.5708, 0.0]}},
-        {"name": "ball", "sphere": {"radius": 0.1}, "pose": {"xyz": [0.8, 0.6, 2.5]}},
-    ],
-    "path": {"surface": "ceiling", "waypoints": [[0.25, -0.1, 2.97], [0.25, 0.1, 2.97]]},
-}  # fmt: skip
+SMALL = SMALL_SCENE
+
 CASE1: dict[str, Any] = yaml.safe_load(scene_file("case1_ceiling").read_text())
 BASES = [SMALL, CASE1]
 
