@@ -4,11 +4,15 @@
 
     ff3d plan SCENE [--out PLAN.json] [--csv JOINTS.csv] [--plot FIGURE.png]
                     [--no-field | --compare | --compare-modes] [--no-verify]
+                    [--timed [--speed-scale S]]
+    ff3d export PLAN.json [--format F] --out PATH [--force] [--speed-scale S] [--robot-dir DIR]
     ff3d export-scene SCENE OUT.glb
     ff3d scenes
     ff3d check SCENE
     ff3d robot URDF_OR_NAME [--tip LINK] [--package NAME=FOLDER ...]
     ff3d compile
+    ff3d place SCENE --out PLACE.json [--figure PNG] [--workers N]
+    ff3d cover SCENE --out COVER.json [--figure PNG] [--workers N]
     ff3d sweep SWEEP.yaml [--out DIR] [--address ADDR] [--local-pool] [--cores N]
     ff3d app [--scene SCENE] [--new] [--host 127.0.0.1] [--port 8080] [--state DIR] [--token T]
     ff3d api [--host 127.0.0.1] [--port 8000] [--state DIR] [--token T]
@@ -20,7 +24,8 @@ SCENE is a scene file or the name of one in ``scenes/``. Exit codes: 0 done, 1 a
 stopped by an IK failure (``check``: a path the arm does not reach everywhere), 2 bad
 input (the message names the file and field) or a missing component.
 
-The commands: :mod:`app.cli` (plan, check, scenes, export-scene, robot, compile, sweep),
+The commands: :mod:`app.cli` (plan, export, check, scenes, export-scene, robot, compile,
+sweep, place, cover),
 :mod:`app.serve.commands` (app, api, serve), :mod:`app.bench.command` (bench). Imports
 are lazy: ``ff3d scenes`` and ``--help`` load no geometry or compiled code, and every
 command imports what it runs only when run.
@@ -35,17 +40,19 @@ from collections.abc import Sequence
 
 from app.bench.command import COMMANDS as BENCH_COMMANDS
 from app.cli.common import EXIT_BAD_INPUT, CLIError, Command
+from app.cli.export import COMMANDS as EXPORT_COMMANDS
 from app.cli.kernels import COMMANDS as KERNEL_COMMANDS
 from app.cli.plan import COMMANDS as PLAN_COMMANDS
 from app.cli.robot import COMMANDS as ROBOT_COMMANDS
+from app.cli.stations import COMMANDS as STATIONS_COMMANDS
 from app.cli.sweep import COMMANDS as SWEEP_COMMANDS
 from app.serve.commands import COMMANDS as SERVER_COMMANDS
 from ff3d.errors import InputError
 
 #: Every sub-command, in the order ``ff3d --help`` lists them.
 COMMANDS: tuple[Command, ...] = (
-    *PLAN_COMMANDS, *ROBOT_COMMANDS, *KERNEL_COMMANDS, *SERVER_COMMANDS, *BENCH_COMMANDS,
-    *SWEEP_COMMANDS,
+    *PLAN_COMMANDS, *EXPORT_COMMANDS, *ROBOT_COMMANDS, *KERNEL_COMMANDS, *SERVER_COMMANDS, *BENCH_COMMANDS,
+    *SWEEP_COMMANDS, *STATIONS_COMMANDS,
 )  # fmt: skip
 
 #: The commands that run once and end their process.
@@ -53,11 +60,13 @@ ONE_SHOT_COMMANDS = frozenset(c.name for c in COMMANDS if c.one_shot)
 
 #: The youngest generation's collection threshold of a one-shot command (Python's
 #: default is 700): there the garbage collector runs less often (the imports of numpy,
-#: numba, scipy and trimesh make hundreds of thousands of objects that live to the end,
-#: and Python's default walks them again and again) and does not walk them at exit:
-#: together 0.4 to 0.5 s of the 2.2 s of CPU of ``ff3d plan case1_ceiling``. The
-#: servers keep Python's defaults.
-ONE_SHOT_GC_THRESHOLD = 10_000
+#: numba and scipy make hundreds of thousands of objects that live to the end, and
+#: Python's default walks them again and again) and does not walk them at exit. At
+#: 10,000 a warm ``ff3d plan case1_ceiling`` still collected 21 times, about 0.1 s of its
+#: 0.8 s of CPU; at 100,000 three times, 0.03 to 0.05 s, with the same peak memory (198
+#: MiB; coverage_ceiling 265 MiB, scanned_soffit 440 MiB: most garbage is freed by its
+#: reference count, not by the collector). The servers keep Python's defaults.
+ONE_SHOT_GC_THRESHOLD = 100_000
 
 
 def build_parser() -> argparse.ArgumentParser:

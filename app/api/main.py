@@ -21,7 +21,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from app.api.body_limit import BodySizeLimit
 from app.api.errors import install_handlers
-from app.api.routers import data, jobs, plan, sweeps
+from app.api.routers import data, export, jobs, plan, scans, stations, sweeps
 from app.service.auth import UNAUTHORIZED, TokenAuth, check_bind
 from app.service.defaults import DEFAULT_API_PORT, DEFAULT_HOST
 from app.service.errors import error_body
@@ -29,9 +29,10 @@ from app.service.job_db import JobDB
 from app.service.jobs import BatchGate, JobStore
 from app.service.kernels import Kernels
 from app.service.pool import PlanPool
+from app.service.scans import ScanStore
 from app.service.settings import ENV_VARS, ApiSettings
 from app.service.signals import stopped_by_signals
-from app.service.state import lock_server_folder
+from app.service.state import SCANS_FOLDER, lock_server_folder, scans_folder
 
 #: The jobs database's file in the API's state folder.
 JOBS_DB = "jobs.sqlite3"
@@ -109,7 +110,8 @@ def _job_store(pool: PlanPool, settings: ApiSettings, state_dir: Path | None) ->
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: ApiSettings = app.state.settings
-    pool = PlanPool(
+    shared: PlanPool | None = app.state.shared_pool
+    pool = shared or PlanPool(
         settings.workers, settings.plan_limits(), settings.queue_per_worker,
         kernels=app.state.kernels,
     )  # fmt: skip
@@ -124,49 +126,23 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         yield
     finally:
         store.cancel_all(STOPPED_MESSAGE)
-        await asyncio.to_thread(pool.shutdown)
+        if shared is None:
+            await asyncio.to_thread(pool.shutdown)
         await asyncio.to_thread(store.wait_all, 30.0)
         store.db.close()
 
 
-def create_api(
-    settings: ApiSettings | None = None,
-    *,
-    state_dir: Path | None = None,
-    token: str | None = None,
-    cors_origins: Sequence[str] | None = None,
-    kernels: Kernels | None = None,
-) -> FastAPI:
-    """The REST API app; ``settings`` default to :meth:`ApiSettings.from_env`.
-
-    The worker pool and the job store exist while the app runs (its lifespan), on
-    ``app.state.pool`` and ``app.state.jobs``; the settings are on ``app.state.settings``.
-
-    Args:
-        settings: limits and workers.
-        state_dir: the folder of the jobs database (``jobs.sqlite3``; the servers give
-            their folder in the state folder, :func:`app.service.state.lock_server_folder`).
-            None: the jobs live in memory only, gone with the process.
-        token: every route but ``/health`` then requires ``Authorization: Bearer
-            <token>`` (:mod:`app.service.auth`); None: no authentication (loopback only).
-        cors_origins: origins allowed to call the API from a browser page; default
-            ``FF3D_API_CORS_ORIGINS`` (comma-separated), empty: CORS off.
-        kernels: the planner's kernels the pool waits for (default: this process's,
-            :class:`~app.service.kernels.Kernels`; tests give one with a stand-in compile).
-    """
-    settings = settings if settings is not None else ApiSettings.from_env()
-    app = FastAPI(
-        title="ff3d REST API",
-        version=data.version(),
-        description=_description(settings),
-        lifespan=_lifespan,
+def _add_middleware(
+    app: FastAPI, settings: ApiSettings, token: str | None, cors_origins: Sequence[str] | None
+) -> None:
+    """The body size limit, the token and CORS (:func:`create_api`'s arguments). The last
+    added is the outermost: CORS (its preflights carry no token), then the token, then
+    the body size."""
+    app.add_middleware(
+        BodySizeLimit,
+        max_bytes=settings.max_body_bytes,
+        streamed={"/scans": (settings.max_scan_bytes, "FF3D_API_MAX_SCAN_BYTES")},
     )
-    app.state.settings = settings
-    app.state.state_dir = state_dir
-    app.state.kernels = kernels
-    # the last added is the outermost: CORS (its preflights carry no token), then the
-    # token, then the body size
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     if token is not None:
         refusal = error_body(["header", "authorization"], UNAUTHORIZED, "unauthorized")
         app.add_middleware(
@@ -180,8 +156,69 @@ def create_api(
             allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["Authorization", "Content-Type"],
         )
+
+
+def create_api(
+    settings: ApiSettings | None = None,
+    *,
+    state_dir: Path | None = None,
+    scans_dir: Path | None = None,
+    token: str | None = None,
+    cors_origins: Sequence[str] | None = None,
+    kernels: Kernels | None = None,
+    pool: PlanPool | None = None,
+) -> FastAPI:
+    """The REST API app; ``settings`` default to :meth:`ApiSettings.from_env`.
+
+    The worker pool and the job store exist while the app runs (its lifespan), on
+    ``app.state.pool`` and ``app.state.jobs``; the settings are on ``app.state.settings``.
+
+    Args:
+        settings: limits and workers.
+        state_dir: the folder of the jobs database (``jobs.sqlite3``; the servers give
+            their folder in the state folder, :func:`app.service.state.lock_server_folder`).
+            None: the jobs live in memory only, gone with the process.
+        scans_dir: where uploaded scans are kept (``POST /scans``); default the state
+            folder's ``scans/`` beside ``state_dir``; neither: scans cannot be uploaded.
+        token: every route but ``/health`` then requires ``Authorization: Bearer
+            <token>`` (:mod:`app.service.auth`); None: no authentication (loopback only).
+        cors_origins: origins allowed to call the API from a browser page; default
+            ``FF3D_API_CORS_ORIGINS`` (comma-separated), empty: CORS off.
+        kernels: the planner's kernels the pool waits for (default: this process's,
+            :class:`~app.service.kernels.Kernels`; tests give one with a stand-in compile).
+        pool: a pool to plan on that outlives the app (started if it is not; never
+            stopped by the app): several apps in one process share its warm workers
+            (the tests do). Its limits must be the settings' limits, and the app keeps no
+            scans (the workers find a scan store that was registered before they started).
+
+    Raises:
+        ValueError: a ``pool`` whose limits or workers are not the settings', or a
+            ``pool`` with a scan store.
+    """
+    settings = settings if settings is not None else ApiSettings.from_env()
+    app = FastAPI(
+        title="ff3d REST API",
+        version=data.version(),
+        description=_description(settings),
+        lifespan=_lifespan,
+    )
+    app.state.settings = settings
+    app.state.state_dir = state_dir
+    app.state.kernels = kernels
+    if pool is not None and (pool.limits != settings.plan_limits() or pool.workers != settings.workers):  # fmt: skip
+        raise ValueError("the pool's limits and workers must be the settings'")
+    app.state.shared_pool = pool
+    if scans_dir is None and state_dir is not None:
+        scans_dir = state_dir.parent / SCANS_FOLDER
+    if pool is not None and scans_dir is not None:  # its workers would not see the store
+        raise ValueError("a shared pool's workers started before this app's scan store")
+    # registered now, before the pool starts: its workers find the uploaded scans
+    app.state.scans = None if scans_dir is None else ScanStore(scans_dir, settings.scan_limits())
+    app.state.scan_uploads = scans.UploadGate(settings.max_scan_uploads)
+    _add_middleware(app, settings, token, cors_origins)
     install_handlers(app)
-    for r in (data.router, plan.router, jobs.router, sweeps.router):
+    routers = (data, plan, export, jobs, sweeps, scans, stations)
+    for r in (m.router for m in routers):
         app.include_router(r)
     return app
 
@@ -214,7 +251,9 @@ def run_api(
     folder = lock_server_folder(state, "api", port)
     try:
         print(f"ff3d API: jobs kept in {folder.path / JOBS_DB}", flush=True)
-        app = create_api(settings, state_dir=folder.path, token=token)
+        app = create_api(
+            settings, state_dir=folder.path, scans_dir=scans_folder(folder), token=token
+        )
         server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="info"))
         with stopped_by_signals():
             server.run()

@@ -61,9 +61,16 @@ def resolve_scene_path(arg: str) -> Path:
 
 
 def read_scene(arg: str) -> Scene:
-    """Load and validate a scene given as a file or a name in ``scenes/``."""
+    """Load and validate a scene given as a file or a name in ``scenes/``. Scans it names
+    by an upload's reference (``@scans/...``, a scene exported from the app) are looked up
+    in ``FF3D_SCANS`` and in the default state folder's ``scans/``."""
+    from app.service.state import SCANS_FOLDER, default_state_dir
+    from ff3d.data import SCAN_STORES_ENV, add_scan_store
     from ff3d.scene import load_scene
 
+    store = default_state_dir() / SCANS_FOLDER
+    if store.is_dir() and not os.environ.get(SCAN_STORES_ENV):
+        add_scan_store(store)
     return load_scene(resolve_scene_path(arg))
 
 

@@ -25,7 +25,7 @@ from app.serve.proxy import AuthProxy
 from app.service.auth import check_bind
 from app.service.defaults import DEFAULT_API_PORT, DEFAULT_APP_PORT, DEFAULT_HOST
 from app.service.signals import stopped_by_signals
-from app.service.state import ServerFolder, lock_server_folder
+from app.service.state import ServerFolder, lock_server_folder, scans_folder
 from app.viewer import AppHandle, start_app
 
 StatePath = str | os.PathLike[str] | None
@@ -98,11 +98,15 @@ def start_guarded_app(
     handle: AppHandle | None = None
     proxy: AuthProxy | None = None
     try:
-        session_dir = folder.path / SESSION_FOLDER
+        session_dir, scans = folder.path / SESSION_FOLDER, scans_folder(folder)
         if token is None:
-            handle = start_app(scene, host=host, port=port, session_dir=session_dir, new=new)
+            handle = start_app(
+                scene, host=host, port=port, session_dir=session_dir, new=new, scans_dir=scans
+            )
         else:
-            handle = start_app(scene, DEFAULT_HOST, 0, session_dir=session_dir, new=new)
+            handle = start_app(
+                scene, DEFAULT_HOST, 0, session_dir=session_dir, new=new, scans_dir=scans
+            )
             proxy = AuthProxy(host, port, handle.server.get_port(), token).start()
     except BaseException:
         if handle is not None:

@@ -162,6 +162,20 @@ class TooManyBatches(Overloaded):
     error_type = "too_many_batches"
 
 
+class TooManyUploads(Overloaded):
+    """``FF3D_API_MAX_SCAN_UPLOADS`` scans are being uploaded and checked."""
+
+    error_type = "too_many_uploads"
+
+
+class NoScanStore(ApiError):
+    """The server keeps no state folder, so it has nowhere to keep an uploaded scan."""
+
+    status_code = 503
+    error_type = "no_scan_store"
+    what = "this server keeps no state folder for uploaded scans"
+
+
 class Compiling(ApiError):
     """The planner's kernels are compiling (the install's ``ff3d compile`` was skipped):
     no plan is made until they are; answered at once with ``Retry-After``."""

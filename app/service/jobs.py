@@ -26,7 +26,7 @@ import logging
 import threading
 import time
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any, Protocol
@@ -335,8 +335,11 @@ class JobStore:
             "results (FF3D_API_KEEP_BYTES)"
         )
 
-    def create(self, items: Sequence[Item]) -> BatchRun:
-        """Start a job (recorded in the database before this returns).
+    def create(
+        self, items: Sequence[Item], *, make: Callable[..., BatchRun] = BatchRun
+    ) -> BatchRun:
+        """Start a job (recorded in the database before this returns); ``make`` builds
+        it (``make(pool, items, sink=store)``: a batch of plans, or a stations job).
 
         Raises:
             TooManyJobs: ``max_jobs`` jobs are queued or running.
@@ -351,7 +354,7 @@ class JobStore:
                     "cancel one (DELETE /jobs/{id})",
                     self.pool.retry_after_s(fewest * len(self._active)),
                 )
-            job = BatchRun(self.pool, items, sink=self)
+            job = make(self.pool, items, sink=self)
             self.db.insert_job(job.id, job.total, job.created_at, job.results)
             job.results = [
                 None if r is None else ItemResult(r.status_code, b"") for r in job.results

@@ -42,6 +42,8 @@ import time
 from collections.abc import Callable
 from typing import Any, Literal
 
+from ff3d.processes import PARENT_ENV, exit_with_parent
+
 log = logging.getLogger(__name__)
 
 #: How long compiling every kernel takes on a 2-core machine, s (measured: 57 to 61 s of
@@ -258,25 +260,6 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-#: How often a child process looks whether its parent still lives, s.
-PARENT_WATCH_S = 0.5
-
-
-def exit_with_parent(interval_s: float = PARENT_WATCH_S) -> None:
-    """End this process within ``interval_s`` of its parent's death (a server killed with
-    SIGKILL must not leave its workers or its compile running, orphaned): a daemon
-    thread watches the parent's pid. (Linux's parent-death signal fires when the parent's
-    *thread* that started the child ends, which a server's worker threads do.)"""
-    parent = os.getppid()
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(interval_s)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="ff3d-parent-watch", daemon=True).start()
-
-
 # ---------------------------------------------------------------------------------------
 # the state machine
 
@@ -323,7 +306,7 @@ class Kernels:
                 self._proc = subprocess.Popen(
                     list(self._command),
                     stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                    text=True,
+                    text=True, env={**os.environ, PARENT_ENV: str(os.getpid())},
                 )  # fmt: skip
             except OSError as e:
                 self.message = f"could not start the compile: {e}"

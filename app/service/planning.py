@@ -1,7 +1,8 @@
 """One plan, as a worker process runs it for one ``POST /plan`` body.
 
 :func:`plan_item` resolves the scene (a name in ``scenes/``, or an inline document whose
-mesh files may only come from ``scenes/``), applies the request's overrides onto the
+mesh and scan files may only come from ``scenes/``, or be scans uploaded to the scan store:
+``@scans/...``), applies the request's overrides onto the
 document (:mod:`app.service.overrides`), validates it with the engine's own checks, applies
 the server's limits, plans and returns the answer as JSON bytes with its status code.
 It never raises: the user's mistakes (:class:`ff3d.errors.InputError` from the engine,
@@ -18,10 +19,17 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from app.service.errors import ApiError, InvalidScene, LimitExceeded, Loc, named_scene_file
+from app.service.errors import (
+    ApiError,
+    InvalidInput,
+    InvalidScene,
+    LimitExceeded,
+    Loc,
+    named_scene_file,
+)
 from app.service.overrides import Overridden, apply_overrides
 from app.service.settings import PlanLimits
-from ff3d.errors import InputError, MeshError, PlanError, SceneError, report
+from ff3d.errors import InputError, MeshError, PlanError, ProfileError, SceneError, report
 
 log = logging.getLogger("ff3d.api")
 
@@ -44,10 +52,13 @@ class ItemResult(NamedTuple):
 
 @functools.lru_cache(maxsize=32)
 def _scene_doc_cached(path: str, mtime_ns: int) -> Any:
-    import yaml
+    from ff3d.scene.io import decoded
+    from ff3d.scene.reader import read_json, read_yaml
 
-    # never mutated: apply_overrides copies what it changes
-    return yaml.safe_load(Path(path).read_text())
+    # read as load_scene reads it (the same numbers, the same refusals); never mutated:
+    # apply_overrides copies what it changes
+    read = read_json if path.lower().endswith(".json") else read_yaml
+    return read(decoded(Path(path).read_bytes(), path), path)
 
 
 def read_named_scene(name: str) -> tuple[dict[str, Any], str, Path]:
@@ -57,15 +68,16 @@ def read_named_scene(name: str) -> tuple[dict[str, Any], str, Path]:
         NotFoundError: an unknown name. PathRefused: a name that leaves ``scenes/``.
         InvalidScene: a file that is not a scene document.
     """
-    import yaml
-
     from ff3d.data import data_root
+    from ff3d.errors import SceneError
 
     path = named_scene_file(name, ["body", "scene"])
     label = path.relative_to(data_root()).as_posix()
     try:
         doc = _scene_doc_cached(str(path), path.stat().st_mtime_ns)
-    except (OSError, yaml.YAMLError) as e:
+    except SceneError as e:
+        raise InvalidScene(["body", "scene"], f"{label}: {e.message}") from None
+    except OSError as e:
         raise InvalidScene(["body", "scene"], f"{label}: cannot read: {e}") from None
     if not isinstance(doc, dict):
         raise InvalidScene(["body", "scene"], f"{label}: not a scene document")
@@ -86,11 +98,14 @@ def _check_waypoint_count(doc: Mapping[str, Any], ov: Overridden, limits: PlanLi
 def _faces(scene: Any, i: int) -> int:
     """Obstacle ``i``'s triangles, counted without building its BVH; an inline mesh is
     checked first (:func:`ff3d.geometry.mesh_check.check_mesh_bytes`: truncated, NaN vertices,
-    no surface are refused at ``obstacles[i].mesh.data``)."""
+    no surface are refused at ``obstacles[i].mesh.data``). A cloud has none: its file is in
+    ``scenes/`` or was checked against the scan limits when it was uploaded."""
     from ff3d.geometry.mesh_check import check_mesh_bytes
     from ff3d.scene import obstacle_mesh
 
     o = scene.obstacles[i]
+    if o.cloud is not None:
+        return 0
     if o.mesh_data is None:
         return len(obstacle_mesh(o, scene.base_dir, f"obstacles[{i}].mesh")[0].faces)
     try:
@@ -164,6 +179,46 @@ def with_robot(doc: Mapping[str, Any], robot: Mapping[str, Any] | None) -> dict[
     return out
 
 
+def unzipped_robot(robot: Mapping[str, Any] | None) -> Mapping[str, Any] | None:
+    """A request's ``robot`` with its ``zip`` (a package folder as one archive, base64)
+    unpacked into the inline robot's ``urdf_text``, ``urdf_path`` and ``meshes``: the
+    archive checked whole before anything is decompressed (:func:`app.service.uploads.read_zip`),
+    then its one URDF and every collision mesh it names (a missing visual mesh is drawn
+    with the collision geometry, as for an upload in the app).
+
+    Raises:
+        InvalidInput: at ``["body", "robot", "zip"]``: not base64, not a zip, a refused
+            member (named), no URDF or several, a collision mesh missing (named).
+    """
+    import base64
+    import binascii
+
+    from app.service.uploads import read_zip
+    from ff3d.kinematics.robot import robot_from_upload
+
+    if not robot or robot.get("zip") is None:
+        return robot
+    where: Loc = ["body", "robot", "zip"]
+    try:
+        data = base64.b64decode(str(robot["zip"]), validate=True)
+    except (binascii.Error, ValueError):
+        raise InvalidInput(where, "expected the package's zip archive as base64") from None
+    try:
+        read_zip(data, "robot.zip")
+        up = robot_from_upload({"robot.zip": data})
+    except InputError as e:  # a refused member is named: its field
+        raise InvalidInput(where, f"{e.field}: {e.message}" if e.field else e.message) from None
+    if up.missing:
+        names = ", ".join(sorted(up.missing))
+        raise InvalidInput(where, f"the URDF names collision meshes the archive lacks: {names}")
+    inline = {
+        "urdf_text": up.urdf_text,
+        "urdf_path": up.urdf_path,
+        "meshes": {n: base64.b64encode(b).decode() for n, b in up.files.items()},
+    }
+    return {**{k: v for k, v in robot.items() if k != "zip"}, **inline}
+
+
 def _with_default_fields(doc: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
     """``doc`` with its protected links written out when it lists none: per-link
     overrides need their entries, and a robot other than the paper's derives its own
@@ -185,6 +240,8 @@ def _robot_invalid(e: InputError, request: Mapping[str, Any]) -> InvalidScene | 
     robot = request.get("robot") or {}
     head, _, rest = e.field.partition(".")
     key, _, name = rest.partition(".")  # a mesh's name may hold dots: robot.meshes.a.stl
+    if head == "robot" and "zip" in robot and key in ("urdf_text", "urdf_path", "meshes"):
+        return InvalidScene(["body", "robot", "zip"], e.message)  # what the zip held
     if head != "robot" or key not in robot:
         return None
     return InvalidScene(["body", "robot", key, *([name] if name else [])], e.message)
@@ -215,19 +272,28 @@ def _check_robot_faces(scene: Any, request: Mapping[str, Any], limits: PlanLimit
         )
 
 
-def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
-    from app.service.schemas import plan_json
+def plan_request(request: Mapping[str, Any], limits: PlanLimits) -> Any:
+    """The :class:`~ff3d.planning.trajectory.Trajectory` of one request (``timed``: also
+    timed and its path checked between the samples, :func:`ff3d.pipeline.timed.plan_timed`).
+
+    Raises:
+        ApiError: the request's mistake, at its field (a 4xx).
+    """
     from ff3d.data import scenes_dir
     from ff3d.pipeline.plan import plan
+    from ff3d.pipeline.timed import plan_timed
     from ff3d.planning.planner import prepare
     from ff3d.scene import scene_from_dict
 
+    timed = bool(request.get("timed", False))
+    if timed and not request.get("verify", True):
+        raise InvalidInput(["body", "verify"], "a timed plan is always checked exactly: leave verify true")  # fmt: skip
     scene_arg = request["scene"]
     if isinstance(scene_arg, str):
         doc, source, base = read_named_scene(scene_arg)
     else:
         doc, source, base = scene_arg, "request", scenes_dir()
-    doc = with_robot(doc, request.get("robot"))
+    doc = with_robot(doc, unzipped_robot(request.get("robot")))
     if (request.get("parameters") or {}).get("fields"):
         doc = _with_default_fields(doc, source, base)
     doc, ov = apply_overrides(doc, request.get("waypoints"), request.get("parameters"))
@@ -238,12 +304,26 @@ def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
         _check_robot_faces(scene, request, limits)
         prep = prepare(scene)
         _check_steps(prep, ov, limits)
-        traj = plan(scene, prepared=prep, verify=bool(request.get("verify", True)))
+        verify = bool(request.get("verify", True))
+        remedies = verify and bool(request.get("remedies", False))
+        if timed:
+            speed_scale = request.get("speed_scale")
+            return plan_timed(scene, prepared=prep, speed_scale=speed_scale, remedies=remedies)
+        return plan(scene, prepared=prep, verify=verify, remedies=remedies)
+    except ProfileError as e:  # the robot's limits, or the speed scale
+        if e.field == "speed_scale":
+            raise InvalidInput(["body", "speed_scale"], e.message) from None
+        raise InvalidScene(["body", "scene", "robot"], str(e)) from None
     except InputError as e:
         named = source if isinstance(scene_arg, str) else None
         raise (_robot_invalid(e, request) or _invalid(e, ov, named)) from None
+
+
+def _plan_body(request: Mapping[str, Any], limits: PlanLimits) -> bytes:
+    from app.service.schemas import plan_json
+
     return plan_json(
-        traj,
+        plan_request(request, limits),
         summary_only=bool(request.get("summary_only", False)),
         coat_map=bool(request.get("coat_map", True)),
     )

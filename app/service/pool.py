@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import CancelledError, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import Any, TypeVar
 
 from app.service.errors import Compiling, PoolFull
 from app.service.kernels import Kernels, warm_worker
@@ -32,6 +32,10 @@ from app.service.settings import PlanLimits
 from ff3d.errors import report
 
 log = logging.getLogger("ff3d.api")
+
+R = TypeVar("R")
+#: A job of the workers' for one request: ``work(request, limits)``.
+Work = Callable[[Mapping[str, Any], PlanLimits], R]
 
 
 def _ping() -> int:
@@ -129,18 +133,26 @@ class PlanPool:
         A worker that dies takes down every plan in flight in the pool (Python's process
         pool breaks whole); each of those is planned once more on the restarted pool, and
         a second death is its answer (:func:`result_of`: a 500 saying so)."""
-        out = _Retried()
-        self._attempt(request, out, retries=1)
+        return self.run(self._plan_fn, request)
+
+    def run(self, work: Work[R], request: Mapping[str, Any]) -> Future[R]:
+        """:meth:`submit` of another job of the workers' (``work(request, limits)``, a
+        plain function: it is sent to another process), e.g.
+        :func:`app.service.programs.export_item`; retried once like a plan."""
+        out: _Retried[R] = _Retried()
+        self._attempt(work, request, out, retries=1)
         return self._count(out)
 
-    def _attempt(self, request: Mapping[str, Any], out: _Retried, retries: int) -> None:
+    def _attempt(
+        self, work: Work[R], request: Mapping[str, Any], out: _Retried[R], retries: int
+    ) -> None:
         ex = self._get()
         try:
-            fut = ex.submit(self._plan_fn, request, self.limits)
+            fut = ex.submit(work, request, self.limits)
         except BrokenProcessPool:
             self._restart(ex)
             try:
-                fut = self._get().submit(self._plan_fn, request, self.limits)
+                fut = self._get().submit(work, request, self.limits)
             except (BrokenProcessPool, RuntimeError) as e:
                 out.set_exception(e)
                 return
@@ -149,7 +161,7 @@ class PlanPool:
             return
         out.attempt = fut
 
-        def done(f: Future[ItemResult]) -> None:
+        def done(f: Future[R]) -> None:
             if out.done():
                 return
             if f.cancelled():
@@ -157,7 +169,7 @@ class PlanPool:
             elif isinstance(err := f.exception(), BrokenProcessPool) and retries > 0:
                 self._restart(ex)
                 log.warning("a planning worker died; planning its request again")
-                self._attempt(request, out, retries - 1)
+                self._attempt(work, request, out, retries - 1)
             elif err is not None:
                 out.set_exception(err)
             else:
@@ -180,6 +192,10 @@ class PlanPool:
             PoolFull: ``max_queue`` plans are in the pool; its ``Retry-After`` is the
                 estimated time until one has finished.
         """
+        return self.run_now(self._plan_fn, request)
+
+    def run_now(self, work: Work[R], request: Mapping[str, Any]) -> Future[R]:
+        """:meth:`run`, if the pool has room for one more job now (as :meth:`submit_now`)."""
         if self.kernels.busy:
             raise Compiling(
                 [],
@@ -197,9 +213,9 @@ class PlanPool:
                 "FF3D_API_QUEUE_PER_WORKER)",
                 self.retry_after_s(pending - self.max_queue + 1),
             )
-        return self.submit(request)
+        return self.run(work, request)
 
-    def _count(self, fut: Future[ItemResult]) -> Future[ItemResult]:
+    def _count(self, fut: Future[R]) -> Future[R]:
         """Count ``fut`` as pending until it is done, and learn the time per plan from
         it: its latency over the number of plans that were ahead of it, per worker."""
         t0 = time.monotonic()
@@ -207,7 +223,7 @@ class PlanPool:
             ahead = self._pending
             self._pending += 1
 
-        def done(f: Future[ItemResult]) -> None:
+        def done(f: Future[R]) -> None:
             latency = time.monotonic() - t0
             with self._lock:
                 self._pending -= 1
@@ -252,13 +268,13 @@ class PlanPool:
             ex.shutdown(wait=True, cancel_futures=True)
 
 
-class _Retried(Future[ItemResult]):
-    """The answer to one request, whichever attempt gives it (:meth:`PlanPool.submit`);
+class _Retried(Future[R]):
+    """The answer to one request, whichever attempt gives it (:meth:`PlanPool.run`);
     cancelling it cancels the attempt under way if that has not started."""
 
     def __init__(self) -> None:
         super().__init__()
-        self.attempt: Future[ItemResult] | None = None
+        self.attempt: Future[R] | None = None
 
     def cancel(self) -> bool:
         attempt = self.attempt
@@ -267,7 +283,7 @@ class _Retried(Future[ItemResult]):
         return super().cancel()
 
 
-def result_of(fut: Future[ItemResult]) -> ItemResult | None:
+def result_of(fut: Future[R]) -> R | ItemResult | None:
     """A finished future's result; ``None`` if it was cancelled; a 500 result if its
     worker died."""
     try:

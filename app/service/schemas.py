@@ -15,14 +15,23 @@ The ``parameters`` model is generated from the engine's parameter table
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    WithJsonSchema,
+    field_validator,
+    model_validator,
+)
 
 from app.service.errors import ErrorResponse
 from app.service.examples import PLAN_EXAMPLES
 from app.service.overrides import Parameters
+from app.service.timed_schemas import ExportSettings, RobotRef, Timed
 from ff3d.export.plan_file import PLAN_FORMAT, plan_summary, plan_to_dict
 
 #: How deeply an inline scene document may nest (a real one nests about 5 levels).
@@ -119,6 +128,13 @@ class RobotRequest(_Request):
     meshes: dict[str, str] | None = Field(
         None, description="the inline URDF's files: relative path -> base64 (STL, DAE, OBJ, PLY)"
     )
+    zip: str | None = Field(
+        None,
+        description="instead of urdf_text and meshes: the robot's package folder as one "
+        "zip archive, base64 (its one .urdf and the meshes it names; checked before "
+        "anything is decompressed: no name outside the archive's folder, no link, no "
+        "decompression bomb; as inline, at most 256 files and 64 MiB decompressed)",
+    )
     tip: str | None = Field(
         None, description="the flange link (default tool0, else the chain's end)"
     )
@@ -128,9 +144,31 @@ class RobotRequest(_Request):
         None, description="rad; default: derived at the first waypoint"
     )
 
+    @model_validator(mode="after")
+    def _one_robot(self) -> RobotRequest:
+        if self.zip is not None and (self.urdf or self.urdf_text or self.meshes):
+            raise ValueError("give either zip (a package) or urdf / urdf_text and meshes, not both")  # fmt: skip
+        return self
+
     def as_section(self) -> dict[str, Any]:
-        """The keys given, as a scene file's robot section has them."""
+        """The keys given, as a scene file's robot section has them (a ``zip`` stays: the
+        worker unpacks it, :func:`app.service.planning.unzipped_robot`)."""
         return self.model_dump(exclude_none=True)
+
+
+def scene_name_or_document(v: Any) -> Any:
+    """A request's ``scene``: a scene name or a document (not too deep)."""
+    if isinstance(v, str):
+        if not v:
+            raise ValueError("empty scene name")
+        return v
+    if isinstance(v, dict):
+        if _depth(v) > MAX_DOCUMENT_DEPTH:
+            raise ValueError(f"the scene document nests deeper than {MAX_DOCUMENT_DEPTH} levels")
+        return v
+    raise ValueError(
+        f"expected a scene name or a scene document (an object), got {type(v).__name__}"
+    )
 
 
 class PlanRequest(_Request):
@@ -148,29 +186,39 @@ class PlanRequest(_Request):
         description="run the exact clearance check (collisions, min clearance); false "
         "leaves those summary keys null",
     )
+    remedies: bool = Field(
+        True,
+        description="where the exact check finds a collision (or a joint-limit or speed "
+        "violation, or the plan stops short), plan again with the remedies in turn (the "
+        "damped moment mode, a stiffer stream spring, the joint-limit field, another IK "
+        "branch at the start, a longer or shorter stream) and answer the first safe plan; "
+        "the summary's `remedies` says what was tried and `warnings` what changed. false "
+        "answers the scene's own plan as it is (a sweep never tries them: it explores)",
+    )
     coat_map: bool = Field(
         True,
         description="a coverage plan's coat block carries its thickness map (vertices, faces, "
         "dry_um, in_region: about 1 MB for coverage_ceiling); false leaves the map out, "
         "the coat's numbers stay",
     )
+    timed: bool = Field(
+        False,
+        description="also run the time law on the plan and check the path it follows "
+        "exactly between the samples (`ff3d plan --timed`): the answer then ends in "
+        "`robot`, `export` and `timed` (docs/plan-format.md), what `POST /export` needs",
+    )
+    speed_scale: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="a timed plan's limits scaled (velocity by s, acceleration by s²; "
+        "commissioning runs at 0.1-0.25); default the scene's `export.speed_scale`",
+    )
 
     @field_validator("scene")
     @classmethod
     def _scene_name_or_document(cls, v: Any) -> Any:
-        if isinstance(v, str):
-            if not v:
-                raise ValueError("empty scene name")
-            return v
-        if isinstance(v, dict):
-            if _depth(v) > MAX_DOCUMENT_DEPTH:
-                raise ValueError(
-                    f"the scene document nests deeper than {MAX_DOCUMENT_DEPTH} levels"
-                )
-            return v
-        raise ValueError(
-            f"expected a scene name or a scene document (an object), got {type(v).__name__}"
-        )
+        return scene_name_or_document(v)
 
     def as_item(self) -> dict[str, Any]:
         """The request as a worker plans it (plain data: it is sent to another process)."""
@@ -183,7 +231,10 @@ class PlanRequest(_Request):
             "robot": None if self.robot is None else self.robot.as_section(),
             "summary_only": self.summary_only,
             "verify": self.verify,
+            "remedies": self.remedies,
             "coat_map": self.coat_map,
+            "timed": self.timed,
+            "speed_scale": self.speed_scale,
         }
 
     @field_validator("waypoints")
@@ -206,6 +257,37 @@ class BatchRequest(_Request):
     items: list[Annotated[Any, WithJsonSchema({"$ref": "#/components/schemas/PlanRequest"})]] = (
         Field(min_length=1, description="the plans (`POST /plan` bodies), in order")
     )
+
+
+class StationsRequest(_Request):
+    """A reach study (``POST /place``) or a job of several stations (``POST /cover``) of a
+    scene with a ``stations`` section and a coverage target (docs/coverage.md)."""
+
+    scene: Annotated[Any, WithJsonSchema(_SCENE_SCHEMA)]
+    workers: int = Field(
+        1, ge=1, description="processes the reach study runs on (at most the server's cores)"
+    )
+    timed: bool = Field(
+        False,
+        description="`POST /cover`: time every station's plan for its controller and check "
+        "its timed path exactly (then `POST /export` with `station` writes its program)",
+    )
+    speed_scale: float | None = Field(
+        None, gt=0.0, le=1.0, description="with `timed`: every limit of the time law scaled"
+    )
+
+    @field_validator("scene")
+    @classmethod
+    def _scene_name_or_document(cls, v: Any) -> Any:
+        return scene_name_or_document(v)
+
+    @field_validator("workers")
+    @classmethod
+    def _cores(cls, v: int) -> int:
+        cores = os.cpu_count() or 1
+        if v > cores:
+            raise ValueError(f"{v} workers; this server has {cores} cores")
+        return v
 
 
 # ---------------------------------------------------------------------------------------
@@ -330,6 +412,14 @@ class PlanSummary(_Response):
     stream_length_min_m: float | None
     stream_length_max_m: float | None
     joint_limit_steps: int = Field(description="steps where the joint-limit field acted")
+    remedies: dict[str, Any] | None = Field(
+        None, description="what was tried where the exact check found a collision "
+        "(docs/plan-format.md, Remedies); null when remedies were not asked for",
+    )  # fmt: skip
+    warnings: list[str] = Field(
+        default_factory=list, description="what must not be missed: NOT SAFE when the plan "
+        "collides or breaks a joint limit, the remedy a safe plan needed, missing visual meshes",
+    )  # fmt: skip
     coat: CoatStats | None = Field(None, description="a coverage plan's coat (absent otherwise)")
 
 
@@ -375,6 +465,9 @@ class PlanResponse(_Response):
     spray_on: list[bool] | None = Field(None, description="(T,) a coverage plan's spray (absent otherwise)")  # fmt: skip
     spot_speed_mps: list[float] | None = Field(None, description="(T,) a coverage plan's planned spot speed")  # fmt: skip
     coat: Coat | None = Field(None, description="a coverage plan's coat and its map")
+    robot: RobotRef | None = Field(None, description="a timed plan's arm, by a stable reference")
+    export: ExportSettings | None = Field(None, description="a timed plan's export settings")
+    timed: Timed | None = Field(None, description="a timed plan's time law and its check")
 
 
 class BatchItem(BaseModel):
@@ -414,7 +507,9 @@ class JobStatus(BaseModel):
     started_at: float | None
     finished_at: float | None
     elapsed_s: float | None
-    message: str | None = Field(None, description="why an interrupted job stopped")
+    message: str | None = Field(
+        None, description="why an interrupted job stopped; what a stations job is doing"
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -472,6 +567,35 @@ class SceneInfo(BaseModel):
 
 class SceneList(BaseModel):
     scenes: list[SceneInfo]
+
+
+class ScanReport(BaseModel):
+    """What reading an uploaded scan found (SI units; the box in the scan's own frame)."""
+
+    file: str = Field(description="the name it was uploaded as")
+    format: str
+    points_read: int
+    points_cropped: int
+    points_kept: int
+    bbox_min: list[float]
+    bbox_max: list[float]
+    voxel_m: float | None
+    spacing_estimate_m: float
+    noise_estimate_m: float
+    spacing_m: float
+    noise_m: float
+    margin_m: float = Field(
+        description="spacing + 3 x noise: the fields and the check inflate the cloud by it"
+    )
+    load_s: float
+
+
+class ScanResponse(BaseModel):
+    """An uploaded scan, kept: name it in a scene's obstacle as ``cloud: {file: <file>}``."""
+
+    file: str = Field(description="the scan's reference, `@scans/<sha256>.<suffix>`")
+    bytes: int
+    report: ScanReport
 
 
 # ---------------------------------------------------------------------------------------

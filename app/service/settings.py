@@ -9,6 +9,8 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from app.service.scans import ScanLimits
+
 #: The environment variable of each :class:`ApiSettings` field.
 ENV_VARS = {
     "max_steps": "FF3D_API_MAX_STEPS",
@@ -23,6 +25,9 @@ ENV_VARS = {
     "job_ttl_s": "FF3D_API_JOB_TTL_S",
     "keep_jobs": "FF3D_API_KEEP_JOBS",
     "keep_bytes": "FF3D_API_KEEP_BYTES",
+    "max_scan_bytes": "FF3D_API_MAX_SCAN_BYTES",
+    "max_scan_points": "FF3D_API_MAX_SCAN_POINTS",
+    "max_scan_uploads": "FF3D_API_MAX_SCAN_UPLOADS",
 }
 
 
@@ -60,6 +65,10 @@ class ApiSettings:
         job_ttl_s: a finished job's results are kept this long after it finished, s.
         keep_jobs: finished jobs kept at most (the oldest go first).
         keep_bytes: bytes of finished jobs' results kept at most (the oldest go first).
+        max_scan_bytes: an uploaded scan (``POST /scans``), bytes.
+        max_scan_points: points in an uploaded scan.
+        max_scan_uploads: scans uploaded and checked at once (beyond: 429); each check
+            reads the whole scan (about 100 bytes of memory per point).
     """
 
     max_steps: int = PlanLimits.max_steps
@@ -74,6 +83,9 @@ class ApiSettings:
     job_ttl_s: int = 7 * 24 * 3600
     keep_jobs: int = 1000
     keep_bytes: int = 1024**3
+    max_scan_bytes: int = 256 * 1024 * 1024
+    max_scan_points: int = 10_000_000
+    max_scan_uploads: int = 2
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -109,6 +121,9 @@ class ApiSettings:
             max_waypoints=self.max_waypoints,
             max_mesh_faces=self.max_mesh_faces,
         )
+
+    def scan_limits(self) -> ScanLimits:
+        return ScanLimits(max_bytes=self.max_scan_bytes, max_points=self.max_scan_points)
 
     def as_dict(self) -> dict[str, int]:
         return dataclasses.asdict(self)

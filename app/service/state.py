@@ -7,7 +7,9 @@ named by its kind and port, so that two servers on two ports never share one:
 
 - ``api-<port>/jobs.sqlite3``: the REST API's jobs and their results
   (:mod:`app.service.jobs`);
-- ``app-<port>/``: the browser app's editing session (the scene and its undo history).
+- ``app-<port>/``: the browser app's editing session (the scene and its undo history);
+- ``scans/``: the scans users uploaded (:mod:`app.service.scans`), shared by the servers
+  (each file is named by the SHA-256 of its bytes, so two servers never disagree on one).
 
 A server holds an exclusive lock on its folder (``lock``, an ``flock``) while it runs: a
 second server started on the same folder refuses to start and names the process that
@@ -112,10 +114,25 @@ def lock_server_folder(
     return ServerFolder(path=folder, kind=kind, _fd=fd)
 
 
+#: The uploaded scans' folder in the state folder.
+SCANS_FOLDER = "scans"
+
+
+def scans_folder(server: ServerFolder) -> Path:
+    """The state folder's ``scans/`` beside ``server``'s own folder, created private.
+
+    Raises:
+        StateError: it cannot be created or written.
+    """
+    return _make_private(server.path.parent / SCANS_FOLDER)
+
+
 __all__ = [
+    "SCANS_FOLDER",
     "STATE_ENV",
     "ServerFolder",
     "StateError",
     "default_state_dir",
     "lock_server_folder",
+    "scans_folder",
 ]

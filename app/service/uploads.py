@@ -25,6 +25,7 @@ import shutil
 import stat
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -156,7 +157,14 @@ def read_zip(data: bytes, source: str, limits: UploadLimits | None = None) -> di
         for info in _members(z, source, limits):
             try:
                 body = _read_member(z, info, budget, source, limits)
-            except (zipfile.BadZipFile, OSError, EOFError, ValueError, RuntimeError) as e:
+            except (
+                zipfile.BadZipFile,
+                zlib.error,
+                OSError,
+                EOFError,
+                ValueError,
+                RuntimeError,
+            ) as e:
                 raise UploadError(source, f"cannot be decompressed: {e}", info.filename) from None
             budget -= len(body)
             out[member_name(info.filename, source)] = body

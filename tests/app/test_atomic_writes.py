@@ -24,6 +24,9 @@ ALLOWED = {
         "lock_server_folder",
     ): "the lock file: it holds a pid, read only in a message",
     ("service/uploads.py", "extract_zip"): "inside a temporary folder renamed into place whole",
+    ("service/scans.py", "__init__"): (
+        "a scan streamed into a hidden temporary file, fsynced and renamed into place whole"
+    ),
 }
 
 

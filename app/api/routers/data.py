@@ -11,6 +11,8 @@ from typing import Any
 from fastapi import APIRouter
 
 from app.api.deps import PoolDep, SettingsDep
+from app.api.json_body import StrictJsonRoute
+from app.api.links import link, with_links
 from app.service.errors import (
     ApiError,
     InvalidScene,
@@ -28,7 +30,7 @@ from app.service.examples import (
 )
 from app.service.schemas import Health, RobotIK, RobotInfo, RobotList, SceneInfo, SceneList
 
-router = APIRouter(tags=["data"], responses=error_responses(ApiError))
+router = APIRouter(route_class=StrictJsonRoute, tags=["data"], responses=error_responses(ApiError))
 
 
 def version() -> str:
@@ -56,11 +58,36 @@ async def health(pool: PoolDep, settings: SettingsDep) -> dict[str, Any]:
     }
 
 
+_FIRST_SCENE = "$response.body#/scenes/0/name"
+#: What a scene's name in GET /scenes is for.
+SCENE_LINKS = {
+    "GetScene": link("/scenes/{name}", "get", "the first scene's document", {"name": _FIRST_SCENE}),
+    "PlanScene": link(
+        "/plan", "post", "plan the first scene (its summary)",
+        request_body={"scene": _FIRST_SCENE, "summary_only": True, "verify": False},
+    ),
+    "PlanSceneInBackground": link(
+        "/jobs", "post", "plan the first scene as a job",
+        request_body={"items": [{"scene": _FIRST_SCENE, "summary_only": True, "verify": False}]},
+    ),
+}  # fmt: skip
+#: What a robot's name in GET /robots is for.
+ROBOT_LINKS = {
+    "PlanWithRobot": link(
+        "/plan", "post", "plan case 1 with the first robot instead of its own",
+        request_body={
+            "scene": "case1_ceiling", "robot": {"urdf": "$response.body#/robots/0/name"},
+            "summary_only": True, "verify": False,
+        },
+    ),
+}  # fmt: skip
+
+
 @router.get(
     "/robots",
     response_model=RobotList,
     summary="The robots in robots/",
-    responses=response_example(EXAMPLE_ROBOTS),
+    responses=with_links(response_example(EXAMPLE_ROBOTS), 200, ROBOT_LINKS),
 )
 async def robots() -> RobotList:
     return await asyncio.to_thread(robot_list)
@@ -70,7 +97,7 @@ async def robots() -> RobotList:
     "/scenes",
     response_model=SceneList,
     summary="The scenes in scenes/",
-    responses=response_example(EXAMPLE_SCENES),
+    responses=with_links(response_example(EXAMPLE_SCENES), 200, SCENE_LINKS),
 )
 async def scenes() -> SceneList:
     return await asyncio.to_thread(scene_list)

@@ -10,6 +10,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Response
 
 from app.api.deps import JobDep, JobsDep, SettingsDep
+from app.api.json_body import StrictJsonRoute
+from app.api.links import id_links, with_links
 from app.service.errors import (
     ApiError,
     BodyTooLarge,
@@ -30,7 +32,19 @@ from app.service.examples import (
 from app.service.jobs import batch_items
 from app.service.schemas import BatchRequest, BatchResponse, JobStatus
 
-router = APIRouter(prefix="/jobs", tags=["jobs"], responses=error_responses(ApiError))
+#: What the id of a new job is for.
+JOB_LINKS = id_links(
+    "job_id",
+    {
+        "GetJob": ("/jobs/{job_id}", "get"),
+        "GetJobResult": ("/jobs/{job_id}/result", "get"),
+        "CancelJob": ("/jobs/{job_id}", "delete"),
+    },
+)
+
+router = APIRouter(
+    route_class=StrictJsonRoute, prefix="/jobs", tags=["jobs"], responses=error_responses(ApiError)
+)
 
 
 @router.post(
@@ -39,7 +53,9 @@ router = APIRouter(prefix="/jobs", tags=["jobs"], responses=error_responses(ApiE
     summary="Start a batch in the background; poll GET /jobs/{id}",
     response_model=JobStatus,
     responses={
-        **response_example(EXAMPLE_JOB_CREATED, 202, "The job was created"),
+        **with_links(
+            response_example(EXAMPLE_JOB_CREATED, 202, "The job was created"), 202, JOB_LINKS
+        ),
         **error_responses(BodyTooLarge, InvalidInput, TooManyJobs),
     },
 )

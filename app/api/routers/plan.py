@@ -5,11 +5,12 @@ are the workers' JSON bytes, sent as they are."""
 from __future__ import annotations
 
 import asyncio
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Response
 
 from app.api.deps import BatchesDep, PoolDep, SettingsDep
+from app.api.json_body import StrictJsonRoute
 from app.service.errors import (
     ApiError,
     BodyTooLarge,
@@ -29,7 +30,8 @@ from app.service.examples import (
     response_example,
 )
 from app.service.jobs import batch_items
-from app.service.pool import result_of
+from app.service.planning import ItemResult, plan_item
+from app.service.pool import PlanPool, R, Work, result_of
 from app.service.schemas import (
     BatchRequest,
     BatchResponse,
@@ -39,7 +41,11 @@ from app.service.schemas import (
     batch_json,
 )
 
-router = APIRouter(tags=["plan"], responses=error_responses(ApiError, BodyTooLarge, InvalidInput))
+router = APIRouter(
+    route_class=StrictJsonRoute,
+    tags=["plan"],
+    responses=error_responses(ApiError, BodyTooLarge, InvalidInput),
+)
 
 
 def json_response(status_code: int, body: bytes) -> Response:
@@ -73,7 +79,18 @@ _PLAN_200 = {
 async def post_plan(
     body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)], pool: PoolDep
 ) -> Response:
-    fut = pool.submit_now(body.as_item())  # or 429 with Retry-After: the pool is full
+    res = await in_pool(pool, body.as_item(), plan_item)
+    return json_response(res.status_code, res.body)
+
+
+async def in_pool(pool: PlanPool, item: dict[str, Any], work: Work[R]) -> R | ItemResult:
+    """``work`` (:func:`plan_item`, an export) on ``item`` in a worker, awaited off the
+    event loop; a dead worker's result is a 500 :class:`ItemResult`.
+
+    Raises:
+        PoolFull: the pool is full (429, with Retry-After). Cancelled: the server stops.
+    """
+    fut = pool.run_now(work, item)  # or 429 with Retry-After: the pool is full
     try:
         await asyncio.wrap_future(fut)
     except asyncio.CancelledError:  # the client went away
@@ -84,7 +101,7 @@ async def post_plan(
     res = result_of(fut)
     if res is None:
         raise Cancelled([], "the plan was cancelled")
-    return json_response(res.status_code, res.body)
+    return res
 
 
 @router.post(

@@ -27,6 +27,8 @@ from fastapi import APIRouter, Body, Depends, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import PoolDep, SettingsDep
+from app.api.json_body import StrictJsonRoute
+from app.api.links import id_links, with_links
 from app.service.errors import (
     ApiError,
     InvalidInput,
@@ -48,7 +50,25 @@ MAX_PLANS_ENV = "FF3D_API_MAX_SWEEP_PLANS"
 DEFAULT_MAX_PLANS = 4096
 MAX_KEPT_PLANS = 256
 
-router = APIRouter(prefix="/sweeps", tags=["sweeps"], responses=error_responses(ApiError))
+#: What the id of a new sweep is for.
+SWEEP_LINKS = id_links(
+    "sweep_id",
+    {
+        "GetSweep": ("/sweeps/{sweep_id}", "get"),
+        "GetSweepTable": ("/sweeps/{sweep_id}/table", "get"),
+        "GetSweepFigure": ("/sweeps/{sweep_id}/figure", "get"),
+        "GetSweepBest": ("/sweeps/{sweep_id}/best", "get"),
+        "GetSweepPlan": ("/sweeps/{sweep_id}/plans/{index}", "get"),
+        "CancelSweep": ("/sweeps/{sweep_id}", "delete"),
+    },
+)
+
+router = APIRouter(
+    route_class=StrictJsonRoute,
+    prefix="/sweeps",
+    tags=["sweeps"],
+    responses=error_responses(ApiError),
+)
 
 
 class RandomBody(BaseModel):
@@ -233,7 +253,10 @@ def _start(body: SweepBody, request: Request, store: SweepStore, pool: Any) -> S
     status_code=202,
     summary="Start a sweep in the background; poll GET /sweeps/{id}",
     response_model=SweepStatus,
-    responses=error_responses(InvalidInput, NotFoundError, TooManyJobs),
+    responses={
+        **with_links({}, 202, SWEEP_LINKS, "The sweep was started"),
+        **error_responses(InvalidInput, NotFoundError, TooManyJobs),
+    },
 )
 async def post_sweep(
     body: Annotated[SweepBody, Body()],

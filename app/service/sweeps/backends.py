@@ -180,8 +180,9 @@ class RayBackend:
 def warm_up() -> None:
     """A worker's first plan (imports, compiled kernels from numba's cache), before it
     takes a sweep's plans."""
-    from app.service.kernels import WARM_UP_SCENE, exit_with_parent
+    from app.service.kernels import WARM_UP_SCENE
     from app.service.planning import plan_item
+    from ff3d.processes import exit_with_parent
 
     exit_with_parent()
     plan_item({"scene": WARM_UP_SCENE, "summary_only": True}, PlanLimits())

@@ -147,6 +147,7 @@ class SweepRun:
         doc = point_doc(self.sweep, p)
         request = {"scene": doc, "summary_only": not self.sweep.keep_plans}
         request["verify"] = self.sweep.verify
+        request["remedies"] = False  # a sweep explores the parameters a remedy would change
         entry = self.sweep.scenes[p.scene]
         files = robot_files(doc, entry.base)
         here = files is None or (not self.backend.ships_robot and files.here())

@@ -13,7 +13,7 @@ import copy
 import json
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
@@ -105,8 +105,8 @@ def mesh_b64(mesh: trimesh.Trimesh, fmt: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def client() -> Iterator[TestClient]:
-    with TestClient(create_api(ApiSettings(workers=2))) as c:
+def client(plan_pool: Callable[[int], Any]) -> Iterator[TestClient]:
+    with TestClient(create_api(ApiSettings(workers=2), pool=plan_pool(2))) as c:
         yield c
 
 
@@ -294,7 +294,8 @@ def test_plan_full_is_the_cli_plan_json(client: TestClient) -> None:
     assert r.status_code == 200
     api = strict_json(r.text)
     PlanResponse.model_validate(api)
-    cli = json.loads(json.dumps(plan_to_dict(plan(scene_from_dict(SCENE), verify=True))))
+    cli_plan = plan(scene_from_dict(SCENE), verify=True, remedies=True)  # as ff3d plan does
+    cli = json.loads(json.dumps(plan_to_dict(cli_plan)))
     for d in (api, cli):
         timings = ("compute_time_s", "verify_time_s", "prepare_s", "plan_s", "compile_s")
         for key in (*timings, "verify_s"):

@@ -5,7 +5,7 @@ spot speed, as the CLI's plan file has them; a waypoint plan has none of them.""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -24,8 +24,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def client() -> Iterator[TestClient]:
-    with TestClient(create_api(ApiSettings(workers=1))) as c:
+def client(plan_pool: Callable[[int], Any]) -> Iterator[TestClient]:
+    with TestClient(create_api(ApiSettings(workers=1), pool=plan_pool(1))) as c:
         yield c
 
 

@@ -14,6 +14,7 @@ from app.service.kernels import WARM_UP_SCENE
 from app.service.schemas import PlanResponse, PlanSummary, PlanSummaryResponse, plan_json
 from ff3d.export.plan_file import plan_to_dict
 from ff3d.pipeline.plan import plan
+from ff3d.pipeline.timed import plan_timed
 from ff3d.scene import scene_from_dict
 
 DOC = Path(__file__).resolve().parents[3] / "docs" / "plan-format.md"
@@ -45,10 +46,15 @@ def doc_keys() -> tuple[list[str], list[str]]:
     return top, summary
 
 
-@pytest.fixture(scope="module", params=[True, False], ids=["verified", "unverified"])
+@pytest.fixture(scope="module", params=["verified", "unverified", "timed"])
 def cli_plan(request: pytest.FixtureRequest) -> dict[str, Any]:
-    traj = plan(scene_from_dict(SCENE), verify=request.param)
-    return json.loads(json.dumps(plan_to_dict(traj), allow_nan=False))
+    if request.param == "timed":  # the time law and the check between samples: three more keys
+        traj = plan_timed(scene_from_dict(SCENE))
+    else:
+        traj = plan(scene_from_dict(SCENE), verify=request.param == "verified")
+    doc = json.loads(json.dumps(plan_to_dict(traj), allow_nan=False))
+    assert ("timed" in doc) == (request.param == "timed")
+    return doc
 
 
 def test_models_have_the_documented_keys() -> None:
@@ -61,6 +67,13 @@ def test_models_have_the_documented_keys() -> None:
 def test_cli_plan_json_validates_and_round_trips(cli_plan: dict[str, Any]) -> None:
     model = PlanResponse.model_validate(cli_plan)
     assert model.model_extra == {} and model.summary.model_extra == {}
+    if model.timed is not None:  # every nested key of a timed plan is modelled
+        assert model.robot is not None and model.export is not None
+        t = model.timed
+        nested = [model.robot, model.export, t, t.limits, t.verification, *t.limited_spans]
+        assert t.verification is not None and t.verification.collisions  # the beam
+        nested += [*t.verification.collisions, *t.verification.joint_limit_violations]
+        assert all(m is not None and m.model_extra == {} for m in nested)
     assert model.model_dump(mode="json", exclude_unset=True) == cli_plan
     assert json.loads(model.model_dump_json(exclude_unset=True)) == cli_plan
     short = PlanSummaryResponse.model_validate(
@@ -92,11 +105,16 @@ def test_the_model_refuses_a_wrong_shape(cli_plan: dict[str, Any]) -> None:
 def test_the_request_examples_in_api_md_are_valid_bodies() -> None:
     """The JSON request bodies shown in docs/api.md validate (their parameter names are
     the current ones) and their scene is one the engine reads."""
-    from app.service.schemas import BatchRequest, PlanRequest
+    from app.service.schemas import BatchRequest, PlanRequest, StationsRequest
 
     text = (DOC.parent / "api.md").read_text()
     blocks = [json.loads(b) for b in re.findall(r"```json\n(.*?)```", text, flags=re.S)]
-    plans = [b for b in blocks if "scene" in b]
+    # the reach study's and the stations job's bodies (POST /place, /cover) name workers
+    studies = [b for b in blocks if "scene" in b and "workers" in b]
+    assert studies
+    for body in studies:
+        StationsRequest.model_validate(body)
+    plans = [b for b in blocks if "scene" in b and "workers" not in b]
     batches = [b for b in blocks if "items" in b and all("scene" in it for it in b["items"])]
     assert plans and batches
     for body in plans + [it for b in batches for it in BatchRequest.model_validate(b).items]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import socket
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import httpx
@@ -18,8 +18,10 @@ SCENE = WARM_UP_SCENE
 
 
 @pytest.fixture(scope="module")
-def base_url() -> Iterator[str]:
-    with api_server(workers=2) as url:  # uvicorn on a free loopback port, pool warm
+def base_url(plan_pool: Callable[[int], Any]) -> Iterator[str]:
+    with api_server(
+        workers=2, pool=plan_pool(2)
+    ) as url:  # uvicorn on a free loopback port, pool warm
         yield url
 
 

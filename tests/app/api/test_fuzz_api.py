@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from app.api import ApiSettings, create_api
 from app.service.kernels import WARM_UP_SCENE
-from tests.fuzzing import SETTINGS, json_values, paths, replace_or_delete
+from tests.fuzzing import SETTINGS, json_values, paths, replace_or_delete, scene_text
 
 VALID: dict[str, Any] = {
     "scene": WARM_UP_SCENE,
@@ -165,3 +165,109 @@ def test_a_million_duplicate_faces_are_refused_by_the_face_limit() -> None:
     (d,) = r.json()["detail"]
     assert d["loc"] == ["body", "scene", "obstacles", 2, "mesh", "data"]
     assert d["type"] == "limit_exceeded" and "FF3D_API_MAX_MESH_FACES" in d["msg"]
+
+
+# ---------------------------------------------------------------------------------------
+# scene text: the inline scene of POST /plan written with something nasty in it
+
+
+def _plan_body(scene_json: bytes) -> bytes:
+    return b'{"scene": ' + scene_json + b', "summary_only": true, "verify": false}'
+
+
+def _says_where(r: Any) -> None:
+    """A 422 names the field (``loc`` below ``body``) or where the JSON broke."""
+    if r.status_code == 422:
+        (d,) = r.json()["detail"]
+        assert len(d["loc"]) >= 2 and d["loc"][0] == "body", d
+        assert len(d["msg"]) < 1000, f"a message of {len(d['msg'])} characters"
+
+
+SCENE_JSON = json.dumps(WARM_UP_SCENE)
+#: name: (the body, the status, the type, the loc, a piece of the message)
+NASTY_BODIES: dict[str, tuple[bytes, int, str, list[Any], str]] = {
+    "1000 nested lists": (
+        _plan_body(b'{"name": "x", "robot": ' + b"[" * 1000 + b"]" * 1000 + b"}"),
+        422, "json_invalid", ["body", 287], "the body nests deeper than 256 levels",
+    ),
+    "100,000 nested lists": (
+        b"[" * 100_000 + b"]" * 100_000, 422, "json_invalid", ["body", 256], "nests deeper"
+    ),
+    "a key twice": (
+        b'{"scene": "case1_ceiling", "scene": "case2_wall"}',
+        422, "json_invalid", ["body", 27], "the key 'scene' is given twice in one object",
+    ),
+    "a key twice in the scene": (
+        _plan_body(SCENE_JSON[:-1].encode() + b', "name": "again"}'),
+        422, "json_invalid", ["body", len(SCENE_JSON) + 11], "the key 'name' is given twice",
+    ),
+    "an integer of 5000 digits": (
+        _plan_body(b'{"name": "x", "planner": {"speed_mps": ' + b"9" * 5000 + b"}}"),
+        422, "json_invalid", ["body", 49], "an integer of more than 4300 digits",
+    ),
+    "10**400": (
+        _plan_body(SCENE_JSON.replace('"dt_s": 0.1', '"dt_s": 1' + "0" * 400).encode()),
+        422, "invalid_scene", ["body", "scene", "planner", "dt_s"], "must be finite, got 1000",
+    ),
+    "1e400": (
+        _plan_body(SCENE_JSON.replace('"dt_s": 0.1', '"dt_s": 1e400').encode()),
+        422, "invalid_scene", ["body", "scene", "planner", "dt_s"], "must be finite, got inf",
+    ),
+    "NaN": (
+        _plan_body(SCENE_JSON.replace('"dt_s": 0.1', '"dt_s": NaN').encode()),
+        422, "invalid_scene", ["body", "scene", "planner", "dt_s"], "must be finite, got nan",
+    ),
+    "not UTF-8": (
+        b'{"scene": "\xff\xfe"}', 422, "json_invalid", ["body", 11], "not UTF-8 at byte 11"
+    ),
+    "a 500 kB description": (
+        _plan_body(SCENE_JSON[:-1].encode() + b', "description": "' + b"x" * 500_000 + b'"}'),
+        422, "invalid_scene", ["body", "scene", "description"], "at most 100,000 characters",
+    ),
+    "a 10 MB name (over the body limit)": (
+        _plan_body(SCENE_JSON.replace('"name": "warm-up"', '"name": "' + "x" * 10_000_000 + '"').encode()),
+        413, "body_too_large", ["body"], "accepts at most 1048576 (FF3D_API_MAX_BODY_BYTES)",
+    ),
+}  # fmt: skip
+
+
+def test_the_warm_up_scene_has_what_the_nasty_bodies_replace() -> None:
+    assert '"dt_s": 0.1' in SCENE_JSON and '"name": "warm-up"' in SCENE_JSON
+
+
+@pytest.mark.parametrize("name", list(NASTY_BODIES))
+def test_a_nasty_scene_body_gets_a_clear_4xx(client: TestClient, name: str) -> None:
+    body, status, kind, loc, msg = NASTY_BODIES[name]
+    r = client.post("/plan", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == status, r.text[:300]
+    (d,) = r.json()["detail"]
+    assert d["type"] == kind and d["loc"] == loc and msg in d["msg"], d
+
+
+@settings(SETTINGS, max_examples=30)
+@given(st.data())
+def test_any_scene_text_in_a_plan_is_never_a_server_error(
+    client: TestClient, data: st.DataObject
+) -> None:
+    r = client.post(
+        "/plan",
+        content=_plan_body(scene_text(data, WARM_UP_SCENE, "json")),
+        headers={"content-type": "application/json"},
+    )
+    answered(r)
+    _says_where(r)
+
+
+@pytest.mark.slow
+@settings(SETTINGS, max_examples=200)
+@given(st.data())
+def test_any_scene_text_in_a_plan_is_never_a_server_error_many(
+    client: TestClient, data: st.DataObject
+) -> None:
+    r = client.post(
+        "/plan",
+        content=_plan_body(scene_text(data, WARM_UP_SCENE, "json")),
+        headers={"content-type": "application/json"},
+    )
+    answered(r)
+    _says_where(r)

@@ -4,8 +4,10 @@ the modules a waypoint plan leaves unloaded. Each case is a fresh interpreter.""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -50,3 +52,34 @@ def test_a_server_command_keeps_the_defaults() -> None:
     rc, threshold, frozen, _ = _probe("", ["app", "--token", "short"])
     assert rc == "2"
     assert int(threshold) != ONE_SHOT_GC_THRESHOLD and frozen == "False"
+
+
+#: What a plan of boxes and cylinders leaves unimported (issue 24: a warm plan's start):
+#: trimesh (with networkx and scipy's sparse matrices), scipy's KD-trees and hulls, FCL
+#: (only where the exact check meets a contact) and yourdfpy (only where the URDF is one
+#: ff3d.kinematics.urdf_tree cannot read).
+NOT_FOR_PRIMITIVES = ("trimesh", "networkx", "scipy.sparse", "scipy.spatial", "fcl", "yourdfpy")
+
+
+def test_a_plan_of_primitives_imports_no_mesh_library(tmp_path: Path) -> None:
+    plan = tmp_path / "case1.json"
+    code = (
+        "import io, contextlib, json, sys\n"
+        f"sys.argv = ['ff3d', 'plan', 'case1_ceiling', '--out', {str(plan)!r}]\n"
+        "from app.main import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    rc = main()\n"
+        f"heavy = {NOT_FOR_PRIMITIVES!r}\n"
+        "print(rc, ','.join(m for m in heavy if m in sys.modules) or '-')\n"
+        "# the probe sees them where they are used: the scene's trimesh meshes\n"
+        "from ff3d.data import scene_file\nfrom ff3d.scene import SceneGeometry, load_scene\n"
+        "SceneGeometry(load_scene(scene_file('case1_ceiling'))).meshes\n"
+        "print(','.join(m for m in heavy if m in sys.modules) or '-')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    (rc, during), after = (line.split() for line in out.stdout.strip().splitlines()[-2:])
+    assert rc == "0"
+    assert during == "-", f"a plan of primitives imported {during}"
+    assert {"trimesh", "networkx", "scipy.sparse"} <= set(after[0].split(","))
+    summary = json.loads(plan.read_text())["summary"]
+    assert summary["collisions"] == [] and summary["min_clearance_m"] > 0

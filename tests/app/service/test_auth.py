@@ -9,8 +9,9 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -83,8 +84,8 @@ def test_every_server_refuses_a_non_loopback_bind_without_a_token(
 
 
 @pytest.fixture(scope="module")
-def api() -> Iterator[TestClient]:
-    with TestClient(create_api(ApiSettings(workers=1), token=TOKEN)) as c:
+def api(plan_pool: Callable[[int], Any]) -> Iterator[TestClient]:
+    with TestClient(create_api(ApiSettings(workers=1), token=TOKEN, pool=plan_pool(1))) as c:
         yield c
 
 
