@@ -9,28 +9,36 @@ cannot be done (the wiring shows the message); it never waits for a plan. The se
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import threading
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
 
-from app.viewer import camera, editing
+from app.service.programs import Download
+from app.service.scans import ScanStore
+from app.viewer import camera, editing, remedies
 from app.viewer.camera import Cameras
 from app.viewer.compare_view import first_collision
 from app.viewer.drawing import PlanDrawing
-from app.viewer.exports import export_file
+from app.viewer.exports import TimedDocs, export_file, program_download
 from app.viewer.playback import Playback
 from app.viewer.reach import ReachCheck
 from app.viewer.scene_view import SceneView
 from app.viewer.session import Session
 from app.viewer.wiring import Client, Wiring
 from ff3d.data import list_scenes, scene_file, scenes_dir
-from ff3d.errors import NotFound, SceneError
+from ff3d.errors import NotFound, SceneError, report
 from ff3d.geometry import transforms as tf
 from ff3d.scene import Scene, load_scene, parse_scene_text
+from ff3d.scene.io import decoded
 from ff3d.scene.params import Param, with_value
+
+log = logging.getLogger(__name__)
 
 #: What a click in the 3D view does (the path controls' dropdown).
 CLICK_ADDS, CLICK_SELECTS, CLICK_NOTHING = CLICK_MODES = (
@@ -63,6 +71,7 @@ class Actions:
         reach: the arm's reach of a waypoint.
         on_layer: called ``(key, shown)`` after a kind is shown or hidden (the legend
             and the fields-off folder follow it).
+        scans: where uploaded scans are kept (None: scans cannot be uploaded).
     """
 
     def __init__(
@@ -77,6 +86,7 @@ class Actions:
         cameras: Cameras,
         reach: ReachCheck,
         on_layer: Callable[[str, bool], None] = lambda key, shown: None,
+        scans: ScanStore | None = None,
     ):
         self.session = session
         self.view = view
@@ -87,13 +97,21 @@ class Actions:
         self.cameras = cameras
         self.reach = reach
         self._on_layer = on_layer
+        self.scans = scans
         #: frames of kinds drawn outside the plan drawing, by legend key
-        self.layers: dict[str, Any] = {"waypoint": view.waypoint_layer}
+        self.layers: dict[str, Any] = {
+            "waypoint": view.waypoint_layer,
+            "scan": view.scan_layer,
+            "fitted": view.fitted_layer,
+        }
         self.geometry = editing.GeometryCache()
         self._lock = threading.Lock()
         self.selected_obstacle: str | None = None
         self.selected_waypoint: int | None = None
         self.last_export: tuple[str, bytes] | None = None
+        #: the last program sent ("Download program") and the plan's generation
+        self.last_program: tuple[Download, int] | None = None
+        self._timed_docs = TimedDocs()
 
     def notify(self, text: str, client: Client = None) -> None:
         self.wire.messages.notify(text, client=client)
@@ -182,7 +200,7 @@ class Actions:
             raise SceneError(
                 "path.waypoints",
                 f"the arm cannot reach {_mm(point)} with the stream along the surface "
-                f"normal ({why}); the shaded area is what it reaches",
+                f"normal ({why}); the legend's Reachable area shows what it reaches",
             )
         with self._lock:
             self.selected_obstacle = None
@@ -257,7 +275,9 @@ class Actions:
         """An obstacle gizmo event: move the obstacle the gizmo is on."""
         name = self.view.gizmo_target
         if name is not None:
-            self.move_obstacle(name, tf.make_pose(tf.matrix_from_quat(pose[0]), pose[1]), serial)
+            T = tf.make_pose(tf.matrix_from_quat(pose[0]), np.asarray(pose[1], dtype=np.float64))
+            T[:3, 3] -= T[:3, :3] @ self.view.gizmo_pivot  # the gizmo sits on the pivot
+            self.move_obstacle(name, T, serial)
 
     def add_primitive(self, shape: str) -> int:
         """A box, cylinder or sphere in free space in front of the robot; selects it."""
@@ -277,6 +297,56 @@ class Actions:
         name = self.session.scene.obstacles[-1].name
         self.select_obstacle(name)
         self.notify(f"Added mesh {name!r}: drag it into place with the gizmo.")
+        return gen
+
+    def add_upload(self, filename: str, data: bytes, scale: float = 1.0) -> int:
+        """An uploaded mesh or scan (``scale``: its unit in m): a scan by its suffix (a
+        PLY without faces is one, :func:`app.service.scans.is_scan_upload`), else a mesh."""
+        from app.service.scans import is_scan_upload
+
+        if is_scan_upload(filename, data):
+            return self.add_scan(filename, data, scale)
+        return self.add_mesh(filename, data, scale)
+
+    def add_scan(self, filename: str, data: bytes, scale: float = 1.0) -> int:
+        """An uploaded scan, checked and kept in the scan store (``@scans/<sha256>...``),
+        as an obstacle where it was scanned (or in front of the robot when its coordinates
+        are far from the site's origin); selects it. A refused file leaves nothing."""
+        from app.service.scans import ScanUploadError
+
+        if self.scans is None:
+            raise SceneError(
+                "obstacles", "this app keeps no state folder, so it cannot keep a scan "
+                "(ff3d app keeps them in its state folder's scans/)",
+            )  # fmt: skip
+        try:
+            stored = self.scans.add(filename, data, scale)
+        except ScanUploadError as e:
+            hint = " (choose the file's units above)" if e.field == "scale" else ""
+            raise SceneError("obstacles", f"{e.message}{hint}") from None
+        r = stored.report
+        box = (np.asarray(r.bbox_min), np.asarray(r.bbox_max))
+        placed: list[bool] = []
+
+        def change(s: Scene) -> Scene:
+            new, in_site = editing.add_scan(s, filename, stored.file, scale, box)
+            placed.append(in_site)
+            return new
+
+        gen = self._edit(change, f"add {filename}", validate=True)
+        name = self.session.scene.obstacles[-1].name
+        self.select_obstacle(name)
+        where = (
+            "where it was scanned (its coordinates are the site's)"
+            if placed and placed[-1]
+            else "in front of the robot (its coordinates are far from the site's origin): "
+            "drag it into place"
+        )
+        self.notify(
+            f"Added scan {name!r}: {r.points_kept:,} points, spacing {r.spacing_m * 1e3:.1f} mm, "
+            f"margin {r.margin_m * 1e3:.1f} mm, {where}. Tick Work surface (Obstacles) to "
+            "paint on it."
+        )
         return gen
 
     def set_obstacle_pose(self, name: str, xyz_mm: Any = None, rpy_deg: Any = None) -> int:
@@ -304,6 +374,13 @@ class Actions:
         size = v if o.shape == "mesh" else v * 1e-3
         return self._edit(lambda s: editing.resize_obstacle(s, name, size), f"resize {name}")
 
+    def set_work_surface(self, name: str, on: bool) -> int:
+        """Obstacle ``name`` made a work surface or no longer one (a scan's fit checked)."""
+        what = "a work surface" if on else "no work surface"
+        return self._edit(
+            lambda s: editing.set_work_surface(s, name, on), f"{name}: {what}", validate=True
+        )
+
     def delete_obstacle(self) -> int:
         with self._lock:
             name = self.selected_obstacle
@@ -324,10 +401,7 @@ class Actions:
         ``scenes/`` and may not leave it."""
         if not filename.lower().endswith((".yaml", ".yml", ".json")):
             raise SceneError("", f"{filename!r}: a scene file ends in .yaml, .yml or .json")
-        try:
-            text = content.decode("utf-8")
-        except UnicodeDecodeError:
-            raise SceneError("", f"{filename!r} is not a text file (UTF-8)") from None
+        text = decoded(content, filename)  # refused by the byte, line and column
         return self.open_scene(parse_scene_text(text, source=filename, base_dir=scenes_dir()))
 
     def open_scene(self, scene: Scene) -> int:
@@ -416,6 +490,10 @@ class Actions:
     def show_compare(self, show: bool) -> None:
         self.show_layer("ghost", show)
 
+    def set_scan_colours(self, colour_by: str) -> None:
+        """Colour the scans' points by ``colour_by`` (:data:`app.viewer.clouds.COLOURINGS`)."""
+        self.view.set_colour_by(self.session.scene, colour_by)
+
     def set_field_opacity(self, opacity: float) -> None:
         self.drawing.set_field_opacity(opacity)
 
@@ -434,13 +512,17 @@ class Actions:
 
     # -- the robot ---------------------------------------------------------------------
     def _robot_said(self, scene: Scene, what: str) -> None:
-        """Tell the user which arm the scene has now and which IK it gets."""
+        """Tell the user which arm the scene has now, which IK it gets and what its
+        loader let pass (visual meshes missing)."""
         from ff3d.kinematics.ik import IKSolver
         from ff3d.scene.robot_setup import setup_robot
 
         robot = setup_robot(scene.robot)
         kind = IKSolver(robot).describe().split(":")[0]
-        self.notify(f"{what} {robot.name!r}: {kind}; its protected links and start are derived.")
+        said = "".join(f" Note: {w}." for w in robot.warnings)
+        self.notify(
+            f"{what} {robot.name!r}: {kind}; its protected links and start are derived.{said}"
+        )
 
     def pick_robot(self, name: str) -> int:
         """The arm in ``robots/`` called ``name``, on the same base and tool; its
@@ -511,3 +593,60 @@ class Actions:
             client.send_file_download(filename, data, save_immediately=True)
         self.notify(f"Exported {filename} ({len(data) / 1024:.1f} KiB).")
         return filename, data
+
+    def download_program(self, fmt: str, client: Client = None) -> Future[Download | None]:
+        """The newest plan, once exactly checked, as a ``fmt`` controller program sent
+        to ``client``'s tab: timed, its path checked between the samples and exported on
+        the session's task worker (the work line says so); a refusal (collisions,
+        limits...) becomes the message. Returns the task (its result: the download, or
+        None when refused)."""
+        label = (
+            f"Timing the plan and checking its path between the samples for a {fmt} "
+            "program (the time law, then the exact check)"
+        )
+        return self.session.run_task(label, lambda: self._send_program(fmt, client))
+
+    # -- remedies ----------------------------------------------------------------------
+    def find_safe_plan(self, client: Client = None) -> Future[str | None]:
+        """The remedies on the scene on screen, on the session's task worker
+        (:mod:`app.viewer.remedies`); the first safe one applied as one edit (undoable).
+        Returns the task (its result: the remedy applied, or None)."""
+        return self.session.run_task(remedies.LABEL, lambda: self._safe_plan(client))
+
+    def _safe_plan(self, client: Client) -> str | None:
+        scene = self.session.scene
+        try:
+            found = remedies.search(scene)
+        except Exception as e:
+            self.wire.messages.notify(f"Find a safe plan: {report(e, log)}", error=True, client=client)  # fmt: skip
+            return None
+        if found.scene is not None and self.session.scene is not scene:
+            self.wire.messages.notify(
+                "Find a safe plan: the scene changed while the remedies were tried; "
+                "nothing applied (try again).", error=True, client=client,
+            )  # fmt: skip
+            return None
+        if found.scene is not None:
+            remedy_scene = found.scene
+            self._edit(lambda s: remedy_scene, f"remedy {found.remedy}")
+        self.wire.messages.notify(found.message, error=found.error, client=client)
+        return found.remedy if found.scene is not None else None
+
+    def _send_program(self, fmt: str, client: Client) -> Download | None:
+        try:
+            d, result = program_download(self.session, fmt, self._timed_docs)
+        except Exception as e:
+            self.wire.messages.notify(f"Download program: {report(e, log)}", error=True, client=client)  # fmt: skip
+            return None
+        self.last_program = (d, result.generation)
+        if client is not None:
+            with contextlib.suppress(Exception):  # the tab may have gone meanwhile
+                client.send_file_download(d.filename, d.data, save_immediately=True)
+        s = d.summary
+        kept = f"{s['targets']} of {s['samples']} samples" if s["targets"] < s["samples"] else f"all {s['samples']} samples"  # fmt: skip
+        self.notify(
+            f"Exported {d.filename} ({len(d.data) / 1024:.1f} KiB): {fmt}, {kept}, cycle "
+            f"time {s['duration_s']:.1f} s, checked between the samples.",
+            client,
+        )
+        return d

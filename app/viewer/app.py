@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import viser
 
 from app.service.kernels import Kernels, watch_compiles
+from app.service.scans import ScanLimits, ScanStore
 from app.viewer import camera, plots, status
 from app.viewer.actions import Actions
 from app.viewer.controls import (
@@ -42,20 +43,26 @@ from app.viewer.controls import (
     robot,
 )
 from app.viewer.controls import scene as scene_controls
+from app.viewer.controls import stations as stations_controls
 from app.viewer.controls import sweep as sweep_controls
 from app.viewer.controls import view as view_controls
 from app.viewer.drawing import PlanDrawing, step_at
+from app.viewer.legend import kind
 from app.viewer.playback import Playback
 from app.viewer.progress import DIM_AFTER_S, Work, WorkStatus, work_state
 from app.viewer.reach import ReachCheck, ReachView
 from app.viewer.scene_view import SceneView
 from app.viewer.session import PlanResult, Session
+from app.viewer.stations_view import StationsView
+from app.viewer.upload_cap import UploadCaps
 from app.viewer.wiring import Messages, Wiring
+from ff3d.errors import InputError
 from ff3d.scene import Scene
 
 WELCOME = (
-    "Click the work surface to add waypoints (the blue dots are what the arm reaches); "
-    "select an obstacle to move it. The legend under View says what each colour is."
+    "Click the work surface to add waypoints (Reachable area in the legend under View "
+    "shows where the arm reaches); select an obstacle to move it. The legend says what "
+    "each colour is."
 )
 #: How often the time field and the charts' cursor follow the playback (Hz); the 3D
 #: view follows every frame.
@@ -78,17 +85,29 @@ class Controls:
     parameters: parameters.ParameterControls
     export: export.ExportControls
     coverage: coverage.CoverageControls
+    stations: stations_controls.StationsControls
 
     def sync(self, scene: Scene) -> None:
         """Show ``scene``'s values (quietly: not taken for the user's edits)."""
         with self.wire.quiet():
-            for c in (self.scene, self.path, self.obstacles, self.robot, self.parameters):
+            for c in (
+                self.scene,
+                self.path,
+                self.obstacles,
+                self.robot,
+                self.parameters,
+                self.view,
+                self.stations,
+            ):
                 c.sync(scene)
 
 
-def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) -> Controls:
+def build_controls(
+    server: viser.ViserServer, actions: Actions, scene: Scene, stations: StationsView
+) -> Controls:
     """The panel's layout: playback, status, the view (camera and legend) and the
-    fields-off plan on top, then tabs for editing, the parameters and the exports."""
+    fields-off plan on top, then tabs for editing, the coat, the stations, the
+    parameters, the exports and sweeps."""
     gui = server.gui
     playback_c = playback.build(gui, actions)
     status_c = status.build(gui, actions)
@@ -102,6 +121,8 @@ def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) ->
         robot_c = robot.build(server, actions)
     with tabs.add_tab("Coat", viser.Icon.PAINT):
         coverage_c = coverage.build(server, actions)
+    with tabs.add_tab("Stations", viser.Icon.MAP_PIN):
+        stations_c = stations_controls.build(server, actions, stations)
     with tabs.add_tab("Parameters", viser.Icon.ADJUSTMENTS):
         parameters_c = parameters.build(gui, actions, scene)
     with tabs.add_tab("Export", viser.Icon.DOWNLOAD):
@@ -110,7 +131,7 @@ def build_controls(server: viser.ViserServer, actions: Actions, scene: Scene) ->
         sweep_controls.build(gui, actions)  # kept alive by its widgets' callbacks
     return Controls(
         actions.wire, playback_c, status_c, view_c, compare_c, scene_c, path_c, obstacles_c,
-        robot_c, parameters_c, export_c, coverage_c,
+        robot_c, parameters_c, export_c, coverage_c, stations_c,
     )  # fmt: skip
 
 
@@ -129,6 +150,7 @@ class ViewerApp:
         kernels: the planner's kernels (:class:`~app.service.kernels.Kernels`): a compile
             beside the app that the session's planner waits for is shown while it runs.
         start: start the session's planners now (tests may start them later).
+        scans: where uploaded scans are kept (None: scans cannot be uploaded).
     """
 
     def __init__(
@@ -138,6 +160,7 @@ class ViewerApp:
         kernels: Kernels | None = None,
         *,
         start: bool = True,
+        scans: ScanStore | None = None,
     ):
         self.server, self.session = server, session
         self.kernels = kernels or Kernels()
@@ -161,15 +184,23 @@ class ViewerApp:
         self.drawing = PlanDrawing(server)
         self.drawing.ensure_robot(scene)
         self.reach_view = ReachView(server, ReachCheck())
+        self.stations_view = StationsView(server)
         self.cameras = camera.Cameras(server)
         self.wire = Wiring(self.messages, self.redraw)
         self.playback = Playback(self._on_frame)
         self.actions = Actions(
             session, self.view, self.drawing, self.playback, self.wire, self.redraw,
             cameras=self.cameras, reach=self.reach_view.check, on_layer=self._on_layer,
+            scans=scans,
         )  # fmt: skip
         self.actions.layers["reach"] = self.reach_view.layer
-        self.controls = build_controls(server, self.actions, scene)
+        self.actions.layers["stations"] = self.stations_view.layer
+        self.reach_view.layer.visible = kind("reach").shown
+        self.controls = build_controls(server, self.actions, scene, self.stations_view)
+        # a file past the scan store's cap is refused by its size, before it is sent
+        self.upload_caps = UploadCaps(server, self._upload_refused)
+        cap = (scans.limits if scans is not None else ScanLimits()).max_bytes
+        self.upload_caps.cap(self.controls.scene.add_mesh, cap)
         self.charts = plots.build(server)
         self.cameras.show(lambda aspect: camera.frame(scene, aspect=aspect))
         self._listen()
@@ -181,6 +212,15 @@ class ViewerApp:
             session.start()
         self.work.refresh()
         self.messages.notify(WELCOME)
+
+    def _upload_refused(
+        self, client: viser.ClientHandle | None, name: str, size: int, cap: int
+    ) -> None:
+        self.messages.notify(
+            f"Add {name!r}: the file is {size:,} bytes; meshes and scans of at most {cap:,} "
+            "bytes are taken (it was not read: thin or crop the scan first)",
+            error=True, client=client,
+        )  # fmt: skip
 
     @staticmethod
     def _configure(server: viser.ViserServer) -> None:
@@ -194,6 +234,7 @@ class ViewerApp:
         self.session.on_scene_change(lambda _scene, gen: self._edited(gen))
         self.session.subscribe(self._on_result)
         self.session.on_stage(self.work.update)
+        self.session.on_task(self.work.update)
         self.kernels.listeners.append(self.work.update)
         self.compiles.listeners.append(self.work.update)
 
@@ -205,7 +246,7 @@ class ViewerApp:
         with self._lock:
             result, unreachable = self.result, dict(self.unreachable)
         n = 0 if result is None else len(status.plan_warnings(result, unreachable))
-        return work_state(compiling, self.session.generation, result, n)
+        return work_state(compiling, self.session.generation, result, n, self.session.task)
 
     def _edited(self, generation: int) -> None:
         """An edit: draw the scene, say "planning", and dim the plan drawn if the new one
@@ -226,8 +267,11 @@ class ViewerApp:
         with self._lock:
             scene = self.session.scene  # the newest, whichever edit called
             obstacle, waypoint = self.actions.selection(scene)
-            geometry = self.actions.geometry.get(scene)
-            self.unreachable = self.actions.reach.unreachable(scene, geometry)
+            try:
+                geometry = self.actions.geometry.get(scene)
+                self.unreachable = self.actions.reach.unreachable(scene, geometry)
+            except InputError:  # a scene the planner refuses (the plan says why): drawn
+                self.unreachable = {}
             self.view.update(scene, obstacle, waypoint, self.wire.dragging, self.unreachable)
             self.reach_view.update(scene)
             self.controls.sync(scene)

@@ -26,11 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
+from app.viewer.clouds import ray_mesh
 from ff3d.data import robot_urdf
 from ff3d.geometry import transforms as tf
 from ff3d.geometry.transforms import FloatArray
 from ff3d.kinematics.robot import Robot, load_robot
-from ff3d.scene import Scene, SceneGeometry, obstacle_mesh
+from ff3d.scene import Scene, SceneGeometry
 
 #: The floor (the grid), m: the camera stays :data:`MIN_HEIGHT_M` above it.
 FLOOR_Z = 0.0
@@ -40,7 +41,7 @@ MIN_HEIGHT_M = 0.15
 FOV_Y = math.radians(55.0)
 MIN_FOV_X = math.radians(52.0)
 MAX_FOV_Y = math.radians(80.0)
-FILL = 0.8
+FILL = 0.65
 #: The view's width over its height when a tab has not said (the canvas between the
 #: docked panels of a 1920 x 1080 window); a tab's own aspect is used when it is known.
 ASPECT = 1.05
@@ -48,8 +49,9 @@ ASPECT = 1.05
 PREFERRED_ELEVATION = 25.0
 ELEVATIONS = (35.0, 25.0, 15.0, 5.0, -5.0, -15.0)
 #: The camera's direction over the arm's shoulder, relative to the direction from the
-#: base to the path (deg).
-PREFERRED_AZIMUTH = 95.0
+#: base to the path (deg): a three-quarter view from behind and to the side (at 90 deg
+#: the first view of the paper's case 1 was a flat side shot).
+PREFERRED_AZIMUTH = 135.0
 VIEWS = ("scene", "robot", "path", "top", "side")
 
 
@@ -135,14 +137,15 @@ ROBOT_RADIUS_M = 0.07
 
 class _Occluders:
     """The scene's obstacles for ray casts: the distance along each ray to the first
-    surface it meets (embree through trimesh, each mesh in its own frame); and the robot,
-    as spheres about ``robot`` (n, 3), which can hide the path from a camera behind it."""
+    surface it meets (embree through trimesh, each mesh in its own frame; a scan's fitted
+    surface or the stand-in of its points, :func:`app.viewer.clouds.ray_mesh`); and the
+    robot, as spheres about ``robot`` (n, 3), which can hide the path from a camera
+    behind it."""
 
     def __init__(self, scene: Scene, robot: FloatArray | None = None):
         self.items = []
         for i, spec in enumerate(scene.obstacles):
-            mesh, _ = obstacle_mesh(spec, scene.base_dir, f"obstacles[{i}]")
-            self.items.append((mesh, np.asarray(spec.T_world_obstacle)))
+            self.items.append((ray_mesh(scene, i), np.asarray(spec.T_world_obstacle)))
         self.robot = np.zeros((0, 3)) if robot is None else np.asarray(robot).reshape(-1, 3)
 
     def robot_hit(self, origins: FloatArray, dirs: FloatArray) -> FloatArray:

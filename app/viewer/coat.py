@@ -2,12 +2,13 @@
 work surface, the region's outline and corners, and the fields-off plan's coat beside it
 with the spots where that plan collides.
 
-The map is the coat's refined surface (:mod:`ff3d.coverage.coat`) sent once per plan as a mesh
-with vertex colours, lifted :data:`LIFT_M` off the surface along its normals so that it
-never flickers against it. Its colours run through :func:`coat_rgb` (red thin, white on
-target, blue thick; the surface's own grey where no paint landed), the same scale the
-legend (:func:`legend_html`) and the plan's figure use. Everything hangs from one
-frame, the legend's ``coat`` layer.
+The map is the coat's refined surface (:mod:`ff3d.coverage.coat`) over the path's extent and
+a spray width around it, sent once per plan as a mesh with vertex colours, lifted
+:data:`LIFT_M` off the surface along its normals so that it never flickers against it (off
+a scanned work surface's fitted surface: out of its points' noise too, :func:`lift_m`). Its
+colours run through :func:`coat_rgb` (red thin, white on target, blue thick; the surface's
+own grey where no paint landed), the same scale the legend (:func:`legend_html`) and the
+plan's figure use. Everything hangs from one frame, the legend's ``coat`` layer.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 import trimesh
 import viser
 
-from app.viewer import palette
+from app.viewer import clouds, palette
 from ff3d.coverage.rasters import CoverageLayout
 from ff3d.geometry.transforms import FloatArray
 from ff3d.planning.trajectory import Trajectory
@@ -89,6 +90,33 @@ def _outline(layout: CoverageLayout, lift: float) -> FloatArray:
     return np.concatenate(segs) if segs else np.zeros((0, 2, 3))
 
 
+def lift_m(traj: Trajectory) -> float:
+    """How far the map floats off its surface (m): :data:`LIFT_M`, and on a scanned work
+    surface's fitted surface beyond its points too (three noise sigmas and half a spacing:
+    the scan's points would hide the coat)."""
+    scene, layout = traj.scene, traj.path.coverage
+    names = [o.name for o in scene.obstacles]
+    if layout is None or layout.surface not in names:
+        return LIFT_M
+    i = names.index(layout.surface)
+    if scene.obstacles[i].cloud is None:
+        return LIFT_M
+    r = clouds.scene_cloud(scene, i).cloud.report
+    return LIFT_M + 3.0 * r.noise_m + 0.5 * r.spacing_m
+
+
+def shown_faces(traj: Trajectory) -> np.ndarray:
+    """``(F,)`` the refined surface's triangles the map shows: those over the path's extent
+    and a spray width around it (a fitted surface's coat spans the whole scan)."""
+    coat, layout = traj.coat, traj.path.coverage
+    assert coat is not None and layout is not None
+    s = coat.surface
+    pq = layout.patch.to2d(np.asarray(s.vertices)[np.asarray(s.faces)].mean(axis=1))
+    pad = coat.spray.width_m
+    lo, hi = np.asarray(layout.extent[0]) - pad, np.asarray(layout.extent[1]) + pad
+    return np.asarray(np.all((pq >= lo) & (pq <= hi), axis=1))
+
+
 def beside(layout: CoverageLayout) -> FloatArray:
     """Where the fields-off coat is drawn: the plan's map moved along the surface's first
     axis by its own width and a gap (a translation, m)."""
@@ -116,7 +144,7 @@ class CoatView:
         self.off_region: viser.LineSegmentsHandle | None = None
         self.off_hits: viser.PointCloudHandle | None = None
         self.off_label: viser.LabelHandle | None = None
-        self.colors: np.ndarray | None = None  # the map's vertex colours as sent
+        self.colors: np.ndarray | None = None  # the coat's colours, per refined-surface vertex
         self.off_shown = True
 
     def _draw(self, name: str, traj: Trajectory, shift: FloatArray) -> tuple[Any, Any]:
@@ -124,12 +152,16 @@ class CoatView:
         assert coat is not None and layout is not None
         s = coat.surface
         colors = coat_rgb(coat.dry_m * 1e6, coat.spray.target_dry_um, coat.spray.tolerance)
+        lift = lift_m(traj)
+        faces = np.asarray(s.faces)[shown_faces(traj)]
+        used, faces = np.unique(faces, return_inverse=True)
         mesh = trimesh.Trimesh(
-            s.vertices + LIFT_M * s.normals + shift, s.faces, vertex_colors=colors, process=False
-        )
+            (np.asarray(s.vertices) + lift * np.asarray(s.normals) + shift)[used],
+            faces.reshape(-1, 3), vertex_colors=colors[used], process=False,
+        )  # fmt: skip
         m = self.server.scene.add_mesh_trimesh(f"/coat/{name}", mesh, cast_shadow=False)
         line = self.server.scene.add_line_segments(
-            f"/coat/{name}_region", _outline(layout, 2 * LIFT_M) + shift, palette.COAT_REGION,
+            f"/coat/{name}_region", _outline(layout, lift + LIFT_M) + shift, palette.COAT_REGION,
             thickness=0.004,
         )  # fmt: skip
         if name == "map":
@@ -185,4 +217,4 @@ class CoatView:
                 setattr(self, n, None)
 
 
-__all__ = ["CoatView", "beside", "coat_range", "coat_rgb", "legend_html"]
+__all__ = ["CoatView", "beside", "coat_range", "coat_rgb", "legend_html", "lift_m", "shown_faces"]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from app.viewer import palette
+from app.viewer import clouds, palette
 from app.viewer.coverage_edits import carry_with_surface, to_waypoints
 from ff3d.errors import SceneError
 from ff3d.geometry import transforms as tf
@@ -33,6 +33,7 @@ from ff3d.scene import (
     Waypoint,
     obstacle_mesh,
 )
+from ff3d.scene.scans.spec import CloudSpec
 
 #: A click within this distance (m) of a waypoint marker's centre selects the waypoint.
 WAYPOINT_PICK_RADIUS_M = 0.02
@@ -76,7 +77,9 @@ class Hit:
 
 
 def pick(scene: Scene, origin: FloatArray, direction: FloatArray) -> Hit | None:
-    """The first obstacle surface a ray meets (embree through trimesh), or None.
+    """The first obstacle surface a ray meets (embree through trimesh), or None: a
+    scanned work surface is met on its fitted surface (where paths are laid), any other
+    scan on the stand-in of its points (:func:`app.viewer.clouds.ray_mesh`).
 
     The ray is moved into each obstacle's own frame, so the cached local mesh (and its
     ray accelerator) is reused however the obstacle was moved.
@@ -89,7 +92,7 @@ def pick(scene: Scene, origin: FloatArray, direction: FloatArray) -> Hit | None:
     d = d / n
     best: Hit | None = None
     for i, spec in enumerate(scene.obstacles):
-        mesh, _ = obstacle_mesh(spec, scene.base_dir, f"obstacles[{i}]")
+        mesh = clouds.ray_mesh(scene, i)
         T_obs_world = tf.invert(spec.T_world_obstacle)
         o_l = T_obs_world[:3, :3] @ o + T_obs_world[:3, 3]
         d_l = T_obs_world[:3, :3] @ d
@@ -392,6 +395,12 @@ def resize_obstacle(scene: Scene, name: str, size: tuple[float, ...] | FloatArra
     (``obstacles[2].box.size[1]: must be > 0 mm, got -5 mm``)."""
     i = [o.name for o in scene.obstacles].index(obstacle_spec(scene, name).name)
     o = scene.obstacles[i]
+    if o.cloud is not None:
+        raise SceneError(
+            f"obstacles[{i}].cloud",
+            f"{name!r} is a scan: it is moved and turned as a whole, never resized (its "
+            "size is its points'; a file in another unit takes cloud.scale in the scene file)",
+        )
     values = tuple(float(v) for v in np.asarray(size, dtype=np.float64).reshape(-1))
     if o.shape == "mesh":
         if len(values) != 1 or not (math.isfinite(values[0]) and 0 < values[0] <= 1e3):
@@ -468,7 +477,9 @@ def add_mesh(
     if not stem or ext not in MESH_FORMATS:
         raise SceneError(
             "mesh",
-            f"{filename!r}: unsupported mesh format; use one of {', '.join('.' + f for f in MESH_FORMATS)}",
+            f"{filename!r}: unsupported mesh format; use one of "
+            f"{', '.join('.' + f for f in MESH_FORMATS)} (or a scan: a PLY point cloud, "
+            ".pcd, .las, .laz, .e57, .xyz)",
         )
     if not data:
         raise SceneError("mesh", f"{filename!r} is empty")
@@ -497,6 +508,57 @@ def add_mesh(
         T[:3, 3] -= mesh.bounds.mean(axis=0)  # its box's centre there
         spec = dataclasses.replace(spec, T_world_obstacle=T)
     return scene.replace(obstacles=(*scene.obstacles, spec))
+
+
+def set_work_surface(scene: Scene, name: str, on: bool) -> Scene:
+    """Obstacle ``name`` made a work surface (paths may be painted on it; a scan gets a
+    surface fitted to its points) or no longer one (refused while the path is on it)."""
+    o = obstacle_spec(scene, name)
+    if o.work_surface == on:
+        return scene
+    path = scene.path
+    if not on and path is not None and path.surface == name:
+        if path.waypoints or path.coverage is not None:
+            raise SceneError(
+                f"obstacle {name!r}", "the path is painted on it: clear the path first"
+            )
+        scene = scene.replace(path=None)
+    new = dataclasses.replace(o, work_surface=on)
+    return scene.replace(obstacles=tuple(new if x.name == name else x for x in scene.obstacles))
+
+
+#: An uploaded scan whose box centre lies within this distance (m) of the world's origin
+#: is taken to be in the site's frame and kept where it was scanned; one farther off
+#: (georeferenced coordinates) is placed in front of the robot.
+SITE_RADIUS_M = 50.0
+
+
+def add_scan(
+    scene: Scene, filename: str, file: str, scale: float, box: tuple[FloatArray, FloatArray]
+) -> tuple[Scene, bool]:
+    """A new obstacle from an uploaded scan kept as ``file`` (its reference, ``@scans/...``)
+    whose points span ``box`` (min, max; in its own frame, m); whether it was kept where
+    it was scanned (:data:`SITE_RADIUS_M`) rather than placed in front of the robot.
+
+    Raises:
+        SceneError: a scan that cannot be used (the engine's message).
+    """
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in box)
+    centre = 0.5 * (lo + hi)
+    T = np.eye(4)
+    in_site = float(np.linalg.norm(centre)) <= SITE_RADIUS_M
+    if not in_site:
+        r = 0.5 * float(np.linalg.norm(hi - lo))
+        T = free_drop_pose(scene, SceneGeometry(scene), "sphere", (r,))
+        T[:3, 3] -= centre
+    spec = ObstacleSpec(
+        name=unique_name(scene, filename.rsplit("/", 1)[-1].rpartition(".")[0]),
+        shape="cloud",
+        cloud=CloudSpec(file=file, scale=float(scale)),
+        T_world_obstacle=T,
+        color=palette.NEW_OBSTACLE,
+    )
+    return scene.replace(obstacles=(*scene.obstacles, spec)), in_site
 
 
 def delete_obstacle(scene: Scene, name: str) -> Scene:

@@ -16,7 +16,8 @@ from app.viewer.palette import RGB, hex_rgb
 @dataclass(frozen=True)
 class Kind:
     """One legend row: ``key`` (its layer), ``label`` (the button), ``hint`` (what it
-    is), ``glyph`` (line, dashes, dot, shell, ring, arrow, robot, dots) and colours."""
+    is), ``glyph`` (line, dashes, dot, shell, ring, arrow, robot, dots, cloud, bar,
+    sheet, tiles) and colours; ``scans``: a row only scenes with a scanned cloud show."""
 
     key: str
     label: str
@@ -24,6 +25,7 @@ class Kind:
     glyph: str
     colors: tuple[RGB, ...]
     shown: bool = True
+    scans: bool = False
 
 
 KINDS: tuple[Kind, ...] = (
@@ -54,11 +56,23 @@ KINDS: tuple[Kind, ...] = (
          "dot", (palette.WAYPOINT, palette.SELECTED_WAYPOINT, palette.COLLIDING)),
     Kind("reach", "Reachable area",
          "where on the work surfaces the arm can put the stream along the normal (an IK "
-         "sample every 3 cm)", "dots", (palette.REACH_OK,)),
+         "sample every 3 cm); off at first: it covers the path", "dots", (palette.REACH_OK,),
+         shown=False),
     Kind("coat", "Coat (dry film)",
          "a coverage path's film on its region: red thin, white on target, blue thick, grey "
          "bare; the region outlined, its corners orange; the fields-off coat beside it",
          "bar", palette.COAT_SCALE),
+    Kind("stations", "Stations (reach, ghosts)",
+         "a reach study's floor tiles (the share of the target a base there reaches: red "
+         "none, yellow half, green all; click one to move the robot there) and a job's "
+         "stations as translucent robots over its union coat", "tiles", palette.REACH_SCALE),
+    Kind("scan", "Scan points",
+         "a scanned cloud's points (the obstacle the fields and the exact check take, inflated "
+         "by its margin), coloured by height or by distance to the robot (View: Scan colours)",
+         "cloud", palette.SCAN_SCALE, scans=True),
+    Kind("fitted", "Fitted surface (scan)",
+         "the surface fitted to a scanned work surface: clicks, waypoints, regions and the "
+         "coat land on it", "sheet", (palette.REACH_OK,), scans=True),
     Kind("ghost", "Robot with fields off",
          "the same path planned without force fields; red links: where it collides",
          "robot", (palette.GHOST, palette.COLLIDING), shown=False),
@@ -72,6 +86,14 @@ def kind(key: str) -> Kind:
     raise KeyError(f"no legend kind {key!r}; kinds: {', '.join(k.key for k in KINDS)}")
 
 
+def _gradient(name: str, c: list[str]) -> str:
+    """An SVG linear gradient ``name`` through the colours ``c`` (CSS), evenly spaced."""
+    stops = "".join(
+        f'<stop offset="{i / max(len(c) - 1, 1):g}" stop-color="{x}"/>' for i, x in enumerate(c)
+    )
+    return f'<defs><linearGradient id="{name}">{stops}</linearGradient></defs>'
+
+
 def _glyph(glyph: str, c: list[str]) -> str:
     """The SVG body of one swatch shape in colours ``c`` (CSS)."""
     if glyph == "line":
@@ -82,6 +104,12 @@ def _glyph(glyph: str, c: list[str]) -> str:
     if glyph == "dot":
         return "".join(
             f'<circle cx="{5 + 6 * i}" cy="7" r="2.6" fill="{x}"/>' for i, x in enumerate(c[:3])
+        )
+    if glyph == "cloud":
+        spots = ((3, 10), (7, 5), (10, 9), (13, 4), (16, 8), (19, 3))
+        return "".join(
+            f'<circle cx="{x}" cy="{y}" r="1.9" fill="{c[min(k * len(c) // 6, len(c) - 1)]}"/>'
+            for k, (x, y) in enumerate(spots)
         )
     if glyph == "dots":
         return "".join(
@@ -96,20 +124,24 @@ def _glyph(glyph: str, c: list[str]) -> str:
             for i, x in enumerate(c[:3])
         )
     if glyph == "shell":
-        stops = "".join(
-            f'<stop offset="{i / max(len(c) - 1, 1):g}" stop-color="{x}"/>' for i, x in enumerate(c)
-        )
         return (
-            f'<defs><linearGradient id="ff3d-shell">{stops}</linearGradient></defs>'
-            '<ellipse cx="11" cy="7" rx="9" ry="5.5" fill="url(#ff3d-shell)" fill-opacity="0.8"/>'
+            _gradient("ff3d-shell", c)
+            + '<ellipse cx="11" cy="7" rx="9" ry="5.5" fill="url(#ff3d-shell)" fill-opacity="0.8"/>'
         )
     if glyph == "bar":
-        stops = "".join(
-            f'<stop offset="{i / max(len(c) - 1, 1):g}" stop-color="{x}"/>' for i, x in enumerate(c)
-        )
         return (
-            f'<defs><linearGradient id="ff3d-coat">{stops}</linearGradient></defs>'
-            '<rect x="1" y="3" width="20" height="8" rx="1.5" fill="url(#ff3d-coat)"/>'
+            _gradient("ff3d-coat", c)
+            + '<rect x="1" y="3" width="20" height="8" rx="1.5" fill="url(#ff3d-coat)"/>'
+        )
+    if glyph == "tiles":
+        return "".join(
+            f'<rect x="{1 + 7 * i}" y="4" width="6" height="6" fill="{x}"/>'
+            for i, x in enumerate(c[:3])
+        )
+    if glyph == "sheet":
+        return (
+            f'<polygon points="1,11 6,3 21,3 16,11" fill="{c[0]}" fill-opacity="0.55" '
+            f'stroke="{c[0]}" stroke-width="1"/>'
         )
     if glyph == "ring":
         return (

@@ -65,6 +65,11 @@ WAYPOINT: RGB = PATH
 SELECTED_WAYPOINT: RGB = (255, 150, 30)
 PATH_PREVIEW: RGB = (120, 200, 140)  # straight lines between the waypoints
 LIFT: RGB = (110, 115, 125)
+#: Scan points coloured by height or distance run along viridis, low to high (its ends and
+#: middle here, for the legend's swatch); a scanned work surface's fitted surface is drawn
+#: this translucent in its work-surface tint.
+SCAN_SCALE: tuple[RGB, ...] = ((68, 1, 84), (33, 145, 140), (253, 231, 37))
+FITTED_OPACITY = 0.35
 
 # -- the coat of a coverage path ---------------------------------------------------------
 #: The film thickness scale, thin to thick (matplotlib's "RdBu" at 0, 1/4, 1/2, 3/4, 1,
@@ -79,6 +84,11 @@ COAT_SCALE: tuple[RGB, ...] = (
 COAT_BARE: RGB = (190, 190, 185)  # no paint landed
 COAT_REGION: RGB = (25, 25, 30)  # the region's outline
 COAT_CORNER: RGB = (255, 150, 30)  # its corners' markers (the selected one's gizmo)
+
+# -- whole structures (several stations) -------------------------------------------------
+#: A reach study's heat map, none of the target reached to all of it (matplotlib's
+#: "RdYlGn" at 0, 1/2, 1): a floor tile per candidate base.
+REACH_SCALE: tuple[RGB, ...] = ((165, 0, 38), (254, 224, 139), (0, 104, 55))
 
 # -- the charts and the panel ------------------------------------------------------------
 #: The six joint curves (matplotlib's first six "tab10" colours).

@@ -6,6 +6,8 @@ States, in the order a plan goes through them (:func:`work_state`):
 - ``compiling``: the planner's kernels are being compiled (when the install's ``ff3d
   compile`` was skipped: about :data:`~app.service.kernels.COMPILE_ESTIMATE_S` s; the bar
   follows the time it has taken so far against that);
+- ``working``: a job the user asked for on the plan runs on the session's task worker
+  (a controller program being timed, checked and written), and what it is;
 - ``planning``: the newest edit is being planned (the plan drawn, if any, is the
   previous one, dimmed after :data:`DIM_AFTER_S`);
 - ``checking``: the plan is drawn; the fields-off plan and the exact FCL check run;
@@ -35,9 +37,10 @@ DIM_AFTER_S = 0.3
 #: While compiling, the line is refreshed this often (s).
 TICK_S = 1.0
 
-WorkKind = Literal["compiling", "planning", "checking", "ready", "failed"]
+WorkKind = Literal["compiling", "working", "planning", "checking", "ready", "failed"]
 _COLOURS: dict[str, tuple[str, Literal["blue", "cyan", "green", "red"]]] = {
     "compiling": ("#1971c2", "blue"),
+    "working": ("#0c8599", "cyan"),
     "planning": ("#1971c2", "blue"),
     "checking": ("#0c8599", "cyan"),
     "ready": ("#2b8a3e", "green"),
@@ -60,6 +63,7 @@ def work_state(
     generation: int,
     result: PlanResult | None,
     n_warnings: int = 0,
+    task: str | None = None,
 ) -> Work:
     """The state to show.
 
@@ -70,6 +74,7 @@ def work_state(
         generation: the session's newest edit.
         result: the newest plan published (possibly of an older edit).
         n_warnings: the warnings listed for ``result``.
+        task: what the session's task worker is doing (:attr:`Session.task`), or None.
     """
     if compiling_for_s is not None:
         est = COMPILE_ESTIMATE_S
@@ -80,6 +85,8 @@ def work_state(
             min(60.0, 60.0 * compiling_for_s / est),
             True,
         )
+    if task is not None:
+        return Work("working", f"{task}…", 50.0, True)
     if result is None or result.generation < generation:
         again = result is not None and result.traj is not None
         text = "Re-planning… (the previous plan is drawn, dimmed)" if again else "Planning…"

@@ -26,6 +26,7 @@ import trimesh
 import viser
 
 from app.viewer import palette
+from app.viewer.clouds import ray_mesh
 from ff3d.data import robot_urdf
 from ff3d.errors import IKError, report
 from ff3d.geometry import transforms as tf
@@ -34,7 +35,7 @@ from ff3d.kinematics.ik import IKSolver, ik_all_nb, ik_nearest_nb
 from ff3d.kinematics.ik_common import IK_OK, IK_SINGULAR
 from ff3d.kinematics.robot import load_robot
 from ff3d.planning.path import frame_from_direction
-from ff3d.scene import Scene, SceneGeometry, obstacle_mesh
+from ff3d.scene import Scene, SceneGeometry
 
 log = logging.getLogger(__name__)
 
@@ -142,10 +143,10 @@ class ReachSample:
 
 def _surface_spots(scene: Scene, name: str, centre: FloatArray, radius: float) -> tuple:
     """Spots every :data:`SPACING_M` on work surface ``name`` within ``radius`` of
-    ``centre``, with their outward normals (world)."""
+    ``centre``, with their outward normals (world); a scan's on its fitted surface."""
     i = [o.name for o in scene.obstacles].index(name)
     spec = scene.obstacles[i]
-    mesh, _ = obstacle_mesh(spec, scene.base_dir, f"obstacles[{i}]")
+    mesh = ray_mesh(scene, i)
     T = np.asarray(spec.T_world_obstacle)
     area = float(mesh.area)
     n = int(min(20 * MAX_POINTS, max(200, 4 * area / SPACING_M**2)))

@@ -8,7 +8,7 @@ colour and opacity are plain properties. Each mesh gets its URDF material's colo
 (or the ghost's), and an ``inflate`` grows every mesh about its own centre (the ghost
 is drawn 2 % larger than the robot, so that where the two coincide, at the base, the
 translucent shell lies outside the opaque arm instead of fighting it for the same
-pixels).
+pixels). A URDF whose visual meshes are missing is drawn with its collision geometry.
 """
 
 from __future__ import annotations
@@ -27,6 +27,16 @@ DIMMED_OPACITY = 0.35
 #: The robot's opacity while the fields-off ghost is shown beside it (the ghost's links
 #: stay visible where the two overlap).
 SEE_THROUGH_OPACITY = 0.55
+
+
+def _visuals_missing(urdf: Path) -> tuple[str, ...]:
+    """The loader's warnings about missing visual meshes (none: draw the visuals)."""
+    from ff3d.kinematics.robot import load_robot
+
+    try:
+        return load_robot(urdf).warnings
+    except Exception:  # not an arm ff3d plans with: viser draws what it can
+        return ()
 
 
 class RobotView:
@@ -51,14 +61,20 @@ class RobotView:
         opacity: float | None = None,
         inflate: float = 0.0,
     ):
+        # visual meshes missing (a trimmed package): the collision geometry is drawn
+        self.collision = bool(_visuals_missing(urdf))
+        grey = (0.5, 0.5, 0.5)
         self.urdf = ViserUrdf(
-            server, urdf, root_node_name=root, mesh_color_override=(0.5, 0.5, 0.5)
-        )
+            server, urdf, root_node_name=root, mesh_color_override=grey,
+            collision_mesh_color_override=grey, load_meshes=not self.collision,
+            load_collision_meshes=self.collision,
+        )  # fmt: skip
         self.opacity = opacity
         self._dimmed = False
         self._see_through = False
-        geometry = self.urdf._urdf.scene.geometry
-        parents = self.urdf._urdf.scene.graph.transforms.parents
+        drawn = self.urdf._urdf.collision_scene if self.collision else self.urdf._urdf.scene
+        geometry = drawn.geometry
+        parents = drawn.graph.transforms.parents
         #: every mesh handle with its link and own colour
         self.meshes: list[tuple[viser.MeshHandle, str, RGB]] = []
         for node in self.urdf._meshes:

@@ -12,6 +12,7 @@ import viser
 
 from app.service.defaults import DEFAULT_APP_PORT, DEFAULT_HOST, DEFAULT_SCENE
 from app.service.kernels import Kernels
+from app.service.scans import ScanLimits, ScanStore
 from app.viewer.app import ViewerApp
 from app.viewer.session import Session
 from app.viewer.session_store import SessionSaver, SessionStore, restore_session
@@ -78,6 +79,8 @@ def start_app(
     plan: bool = True,
     session_dir: Path | None = None,
     new: bool = False,
+    scans_dir: Path | None = None,
+    scan_limits: ScanLimits | None = None,
 ) -> AppHandle:
     """Serve the app (non-blocking) with ``scene`` (a name in ``scenes/`` or a file;
     default :data:`~app.service.defaults.DEFAULT_SCENE`) loaded; ``port=0`` picks a free port.
@@ -92,8 +95,12 @@ def start_app(
     it changes (:mod:`app.viewer.session_store`) and read back at the next start: the
     session saved there opens (its scene and undo steps) if it began with the same
     ``scene`` (any, for ``scene=None``), unless ``new``; otherwise it is set aside and
-    ``scene`` opens.
+    ``scene`` opens. With ``scans_dir`` scans can be uploaded: they are kept there
+    (:class:`~app.service.scans.ScanStore`, the state folder's ``scans/``), each at most
+    ``scan_limits`` (default: :class:`~app.service.scans.ScanLimits`'s, the API's too).
     """
+    # the store before a saved session is read: its scenes may name uploaded scans
+    scans = None if scans_dir is None else ScanStore(scans_dir, scan_limits)
     loaded, restore = _restored(scene, session_dir, new)
     kernels = Kernels()
     kernels.start()  # before the server: a compile starts while viser starts up
@@ -106,7 +113,7 @@ def start_app(
             if saved is not None:
                 session.restore_history(saved.undo, saved.redo)
             saver = SessionSaver(session, store)
-        app = ViewerApp(server, session, kernels, start=plan)
+        app = ViewerApp(server, session, kernels, start=plan, scans=scans)
         if session_dir is not None:
             server.gui.add_markdown(
                 f"<sub>This session is saved as it changes in `{session_dir}`; "

@@ -1,10 +1,13 @@
 """The editable scene in the 3D view: obstacle meshes (work surfaces marked, the
-selected one and the one a collision warning points at tinted), the waypoints (the
-selected one numbered, those out of the arm's reach red and labelled) and the straight
-path between them, and the gizmo on the one selected item (an obstacle or a waypoint).
+selected one and the one a collision warning points at tinted), scanned clouds as points
+(:mod:`app.viewer.clouds`; a scanned work surface's fitted surface translucent over them),
+the waypoints (the selected one numbered, those out of the arm's reach red and labelled)
+and the straight path between them, and the gizmo on the one selected item (an obstacle
+or a waypoint).
 
 :meth:`SceneView.update` draws a scene by difference with what is drawn: a moved
-obstacle changes one pose, an edited one resends only its own mesh.
+obstacle changes one pose, an edited one resends only its own mesh (a cloud: its points,
+or only its colours when what they are coloured by moved).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 import trimesh
 import viser
 
-from app.viewer import palette
+from app.viewer import clouds, palette
 from app.viewer.editing import local_mesh
 from ff3d.geometry import transforms as tf
 from ff3d.scene import ObstacleSpec, Scene
@@ -47,6 +50,29 @@ class _Drawn:
     label: viser.LabelHandle | None
 
 
+@dataclass
+class _DrawnCloud:
+    key: tuple[object, ...]  # what its points depend on
+    colors_key: tuple[object, ...]  # what its colours depend on
+    handle: viser.PointCloudHandle
+    label: viser.LabelHandle | None
+    surface: viser.MeshHandle | None  # a work surface's fitted surface
+    shown: int
+    total: int
+
+
+Tint = tuple[tuple[float, float, float], float] | None
+
+
+def tinted(colors: np.ndarray, tint: Tint) -> np.ndarray:
+    """Point colours (n, 3) uint8 mixed ``amount`` of the way to a tint (0-1 RGB)."""
+    if tint is None:
+        return colors
+    rgb, amount = tint
+    out = (1 - amount) * colors.astype(np.float64) + amount * 255.0 * np.asarray(rgb)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
 class SceneView:
     """Obstacles, waypoints and gizmos of the scene being edited."""
 
@@ -62,6 +88,15 @@ class SceneView:
         self.waypoint_layer = server.scene.add_frame("/path/waypoints", show_axes=False)
         self.highlighted: str | None = None
         self._selected: str | None = None
+        #: the scans' points and their fitted surfaces (the legend's "scan" and "fitted")
+        self.scan_layer = server.scene.add_frame("/scans/points", show_axes=False)
+        self.fitted_layer = server.scene.add_frame("/scans/surfaces", show_axes=False)
+        self.colour_by = "height"  # :data:`app.viewer.clouds.COLOURINGS`
+        self._clouds: dict[str, _DrawnCloud] = {}
+        self._dragging: frozenset[str] = frozenset()
+        #: the heights (or distances) every cloud's colours run over, and what it is of
+        self._span: tuple[float, float] | None = None
+        self._span_key: tuple[object, ...] | None = None
         self.obstacle_gizmo = server.scene.add_transform_controls(
             "/edit/obstacle_gizmo", scale=0.35, visible=False, depth_test=False
         )
@@ -73,6 +108,8 @@ class SceneView:
             depth_test=False,
         )
         self.gizmo_target: str | None = None  # the obstacle the gizmo is on
+        #: where on it, in its own frame (a cloud's box centre; else its origin)
+        self.gizmo_pivot = np.zeros(3)
         self.gizmo_waypoint: int | None = None
 
     def update(
@@ -87,6 +124,7 @@ class SceneView:
         (``"obstacle"``, ``"waypoint"``): those are not moved under the user's hand;
         ``unreachable`` the waypoints out of the arm's reach (index: why)."""
         with self._lock, self.server.atomic():
+            self._dragging = dragging
             self._update_obstacles(scene, selected_obstacle)
             self._update_waypoints(scene, selected_waypoint, unreachable or {})
             self._update_gizmos(scene, selected_obstacle, selected_waypoint, dragging)
@@ -113,12 +151,30 @@ class SceneView:
             return mix(o.color, palette.WORK_SURFACE_TINT, 0.5)
         return mix(o.color, (0.0, 0.0, 0.0), 0.0)
 
+    def set_colour_by(self, scene: Scene, colour_by: str) -> None:
+        """Colour the scans' points by ``colour_by`` (:data:`app.viewer.clouds.COLOURINGS`)."""
+        if colour_by not in clouds.COLOURINGS:
+            raise ValueError(f"colour_by: one of {', '.join(clouds.COLOURINGS)}, got {colour_by!r}")
+        with self._lock:
+            self.colour_by = colour_by
+        self.update_colors(scene)
+
+    def _tint(self, o: ObstacleSpec, selected: str | None) -> Tint:
+        if o.name == self.highlighted:
+            return palette.COLLIDING_OBSTACLE_TINT, 0.6
+        if o.name == selected:
+            return palette.SELECTED_TINT, 0.55
+        return None
+
     def _update_obstacles(self, scene: Scene, selected: str | None) -> None:
         self._selected = selected
-        names = {o.name for o in scene.obstacles}
+        names = {o.name for o in scene.obstacles if o.cloud is None}
         for name in [n for n in self._drawn if n not in names]:
             self._remove(self._drawn.pop(name))
+        self._update_clouds(scene, selected)
         for o in scene.obstacles:
+            if o.cloud is not None:
+                continue
             key = o.geometry_key()
             color = self.obstacle_color(o, selected)
             d = self._drawn.get(o.name)
@@ -152,10 +208,97 @@ class SceneView:
             d.handle.wxyz = tf.quat_from_matrix(T[:3, :3])
 
     @staticmethod
-    def _remove(d: _Drawn) -> None:
+    def _remove(d: _Drawn | _DrawnCloud) -> None:
         if d.label is not None:
             d.label.remove()  # before its parent, which would take it along
+        if isinstance(d, _DrawnCloud) and d.surface is not None:
+            d.surface.remove()
         d.handle.remove()
+
+    def cloud_counts(self) -> dict[str, tuple[int, int]]:
+        """Each cloud drawn: the points sent to a tab and the points it has."""
+        with self._lock:
+            return {name: (d.shown, d.total) for name, d in self._clouds.items()}
+
+    def _colors_key(self, o: ObstacleSpec, tint: Tint) -> tuple[object, ...]:
+        """What a cloud's colours depend on: the colouring, tint and span, and its pose."""
+        T = np.round(np.asarray(o.T_world_obstacle), 4)
+        return (self.colour_by, tint, self._span, T.tobytes())
+
+    def _update_span(self, scene: Scene, budgets: dict[int, int]) -> None:
+        """The span the clouds' colours run over (kept while an obstacle is dragged: the
+        colours follow at the drag's end)."""
+        if "obstacle" in self._dragging and self._span_key is not None:
+            return
+        key = (
+            self.colour_by,
+            np.asarray(scene.robot.T_world_base)[:3, 3].round(4).tobytes(),
+            tuple(
+                (scene.obstacles[i].geometry_key(), n,
+                 np.asarray(scene.obstacles[i].T_world_obstacle).round(4).tobytes())
+                for i, n in budgets.items()
+            ),
+        )  # fmt: skip
+        if key != self._span_key:
+            span = clouds.colour_span(scene, self.colour_by, budgets)
+            self._span = None if span is None else (round(span[0], 4), round(span[1], 4))
+            self._span_key = key
+
+    def _update_clouds(self, scene: Scene, selected: str | None) -> None:
+        idx = clouds.cloud_indices(scene)
+        names = {scene.obstacles[i].name for i in idx}
+        for name in [n for n in self._clouds if n not in names]:
+            self._remove(self._clouds.pop(name))
+        totals = [len(clouds.scene_cloud(scene, i).cloud.points) for i in idx]
+        budgets = dict(zip(idx, clouds.shown_budget(totals)))
+        self._update_span(scene, budgets)
+        for i, budget in budgets.items():
+            o = scene.obstacles[i]
+            tint = self._tint(o, selected)
+            key = (o.geometry_key(), o.work_surface, budget, tuple(o.color))
+            colors_key = self._colors_key(o, tint)
+            d = self._clouds.get(o.name)
+            if d is None or d.key != key:
+                if d is not None:
+                    self._remove(d)
+                d = self._add_cloud(scene, i, budget, key, colors_key, tint)
+                self._clouds[o.name] = d
+            elif d.colors_key != colors_key and "obstacle" not in self._dragging:
+                view = clouds.local_view(scene, i, self.colour_by, budget, self._span)
+                d.handle.colors = tinted(view.colors, tint)
+                d.colors_key = colors_key
+            T = np.asarray(o.T_world_obstacle)
+            q = tf.quat_from_matrix(T[:3, :3])
+            for h in (d.handle, d.surface):
+                if h is not None:
+                    h.position = T[:3, 3]
+                    h.wxyz = q
+
+    def _add_cloud(
+        self, scene: Scene, i: int, budget: int, key: tuple[object, ...],
+        colors_key: tuple[object, ...], tint: Tint,
+    ) -> _DrawnCloud:  # fmt: skip
+        o = scene.obstacles[i]
+        node = node_name(o.name)
+        view = clouds.local_view(scene, i, self.colour_by, budget, self._span)
+        handle = self.server.scene.add_point_cloud(
+            f"/scans/points/{node}", view.points, tinted(view.colors, tint),
+            point_size=view.point_size_m, point_shape="circle", precision="float32",
+        )  # fmt: skip
+        label = surface = None
+        c = clouds.scene_cloud(scene, i)
+        if c.surface is not None:
+            label = self.server.scene.add_label(
+                f"/scans/points/{node}/label", f"{o.name} (scanned work surface)",
+                position=clouds.pivot(scene, i),
+            )  # fmt: skip
+            m = c.surface.mesh
+            surface = self.server.scene.add_mesh_simple(
+                f"/scans/surfaces/{node}", m.vertices, m.faces,
+                color=mix(o.color, palette.WORK_SURFACE_TINT, 0.5),
+                opacity=palette.FITTED_OPACITY, cast_shadow=False, receive_shadow=False,
+            )  # fmt: skip
+        return _DrawnCloud(key, colors_key, handle, label, surface, view.shown, view.total)
 
     def _update_waypoints(
         self, scene: Scene, selected: int | None, unreachable: Mapping[int, str]
@@ -235,7 +378,8 @@ class SceneView:
         if selected_obstacle in names:
             if "obstacle" not in dragging:
                 T = np.asarray(scene.obstacle(selected_obstacle).T_world_obstacle)
-                og.position = T[:3, 3]
+                self.gizmo_pivot = clouds.pivot(scene, names.index(selected_obstacle))
+                og.position = T[:3, :3] @ self.gizmo_pivot + T[:3, 3]
                 og.wxyz = tf.quat_from_matrix(T[:3, :3])
             og.visible = True
             self.gizmo_target = selected_obstacle

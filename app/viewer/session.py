@@ -20,6 +20,10 @@ Listeners get ``(result, what)`` with ``what`` one of ``"plan"``, ``"compare"``,
 ``"verify"``, ``"compare_verify"``; they run on the worker threads and must draw
 quickly. Stage listeners (:meth:`Session.on_stage`) hear what the workers start, so a
 page can say "planning…" or "checking exactly…" while it happens.
+
+A third worker runs the longer jobs a user asks for on a plan (a controller program:
+the time law and the exact check between the samples, :meth:`Session.run_task`), one at a
+time, so that a viser callback returns at once; task listeners hear each start and end.
 """
 
 from __future__ import annotations
@@ -29,17 +33,19 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Hashable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from ff3d.errors import report
 from ff3d.pipeline.plan import plan
 from ff3d.planning.planner import prepare
 from ff3d.planning.trajectory import PreparedPlan, Trajectory
-from ff3d.scene import Scene, scene_from_dict, scene_to_dict
+from ff3d.scene import Scene, SceneGeometry, scene_from_dict, scene_to_dict
 from ff3d.verification.check import verify
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 #: Undo history kept per session (edits; a drag counts once).
 MAX_UNDO = 200
@@ -71,12 +77,15 @@ def call_each(listeners: Sequence[Callable[..., object]], *args: Any) -> None:
 
 def validate_scene(scene: Scene) -> None:
     """Check a scene as strictly as a scene file is checked (ranges, names, the robot's
-    links) by writing it as a document and reading it back.
+    links) by writing it as a document and reading it back; with a scanned cloud, its
+    geometry too (a work surface's fit, the spot margin a painted cloud needs).
 
     Raises:
         SceneError: naming the bad field, e.g. ``planner.dt_s: must be > 0 s, got -1 s``.
     """
     scene_from_dict(scene_to_dict(scene), source=scene.source, base_dir=scene.base_dir)
+    if any(o.cloud is not None for o in scene.obstacles):
+        SceneGeometry(scene)  # the clouds are cached: a few ms
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +170,9 @@ class Session:
         self._scene_listeners: list[SceneListener] = []
         self._stage_listeners: list[StageListener] = []
         self._before_first_plan = before_first_plan
+        self._tasks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ff3d-task")
+        self._task: str | None = None
+        self._task_listeners: list[Callable[[str | None], None]] = []
         self.compare_enabled = compare
         self.verify_enabled = verify
         self._threads = [
@@ -227,6 +239,36 @@ class Session:
 
     def _enter(self, gen: int, stage: Stage) -> None:
         call_each(self._stage_listeners, gen, stage)
+
+    # -- tasks -------------------------------------------------------------------------
+    @property
+    def task(self) -> str | None:
+        """What the task worker is doing now (its label), or None."""
+        with self._cond:
+            return self._task
+
+    def on_task(self, listener: Callable[[str | None], None]) -> None:
+        """Call ``listener(label)`` when a task starts and ``listener(None)`` when it ends,
+        on the task worker."""
+        self._task_listeners.append(listener)
+
+    def run_task(self, label: str, fn: Callable[[], T]) -> Future[T]:
+        """Run ``fn`` on the session's task worker, after any task before it; never in
+        the caller's thread (a viser callback returns at once). ``label`` says what it
+        does while it runs (:attr:`task`, the task listeners)."""
+
+        def run() -> T:
+            with self._cond:
+                self._task = label
+            call_each(self._task_listeners, label)
+            try:
+                return fn()
+            finally:
+                with self._cond:
+                    self._task = None
+                call_each(self._task_listeners, None)
+
+        return self._tasks.submit(run)
 
     # -- editing -----------------------------------------------------------------------
     def edit(
@@ -364,6 +406,7 @@ class Session:
         with self._cond:
             self._closed = True
             self._cond.notify_all()
+        self._tasks.shutdown(wait=False, cancel_futures=True)
         for t in self._threads:
             if t.is_alive() and t is not threading.current_thread():
                 t.join(timeout=5.0)

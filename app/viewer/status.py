@@ -24,7 +24,8 @@ MAX_WARNINGS = 8
 @dataclass(frozen=True)
 class PlanWarning:
     """One thing the user should look at: when (s, or None) and what; ``kind`` is
-    ``error``, ``reach``, ``ik``, ``collision`` or ``limit``; a collision's ``body``
+    ``error``, ``reach``, ``ik``, ``collision``, ``limit`` or ``robot`` (missing visual
+    meshes, the remedy a plan needed); a collision's ``body``
     (as the exact check names it) and ``obstacle``."""
 
     time_s: float | None
@@ -90,6 +91,12 @@ def plan_warnings(
                 t = float((v.get("first_step") or 0) * dt)
                 text = f"{what.capitalize()}: {v.get('joint', '?')} at t = {t:.1f} s"
                 out.append(PlanWarning(t, text, "limit"))
+    # the robot's loader (visual meshes missing) and the remedies (the engine's words)
+    from ff3d.planning.trajectory import ROBOT_WARNINGS_KEY
+    from ff3d.planning.trajectory import plan_warnings as engine_warnings
+
+    robot = [*traj.extra.get(ROBOT_WARNINGS_KEY, ()), *engine_warnings(None, traj.extra.get("remedies"))]  # fmt: skip
+    out += [PlanWarning(None, text, "robot") for text in robot]
     out.sort(key=lambda w: (w.time_s is not None, w.time_s or 0.0))
     return out
 

@@ -174,6 +174,7 @@ def project(camera: Any, p: np.ndarray) -> tuple[float, float]:
     return camera.image_width / 2 + f * pc[0] / pc[2], camera.image_height / 2 + f * pc[1] / pc[2]
 
 
+@pytest.mark.timeout(900)  # three cases planned and drawn by a software renderer
 def test_first_frame_status_framing_legend_and_comparison(browser: Any, artifacts) -> None:
     h = start_app("case1_ceiling", port=0, plan=False)
     try:
@@ -202,6 +203,8 @@ def test_first_frame_status_framing_legend_and_comparison(browser: Any, artifact
                 page.get_by_text(f"Opened '{case}'").first.wait_for(timeout=PAGE_TIMEOUT_MS)
             shown = settled(page)
             page.screenshot(path=str(artifacts / f"browser_1_{case}.png"))
+            if not i:
+                shown = first_view(page, h, shown, artifacts)
             # the robot is in the middle of the view: its pixels fill the central region
             robot_went, no_robot = pixels_go(
                 page, shown, lambda: setattr(robot, "visible", False), 3000, central
@@ -224,18 +227,59 @@ def test_first_frame_status_framing_legend_and_comparison(browser: Any, artifact
                 page, shown, robot_went | path_went, lambda: hidden_path_button.click(force=True), "robot and path",
                 artifacts,
             )  # fmt: skip
-            # another of the legend's kinds: its pixels go and come back
-            reach_went, _ = pixels_go(page, shown, lambda: reach_button.click(force=True), 400)
-            pixels_come_back(
-                page,
-                shown,
-                reach_went,
-                lambda: hidden_reach_button.click(force=True),
-                "reachable area",
-                artifacts,
+            # another of the legend's kinds (off at first): its pixels come and go again
+            reach_came, _ = pixels_go(
+                page, shown, lambda: hidden_reach_button.click(force=True), 400
             )
+            pixels_come_back(
+                page, shown, reach_came, lambda: reach_button.click(force=True),
+                "reachable area hidden again", artifacts,
+            )  # fmt: skip
     finally:
         h.stop()
+
+
+def first_view(page: Any, h: AppHandle, shown: np.ndarray, artifacts) -> np.ndarray:
+    """The first frame of case 1 is worth the wait: the reach dots are off (their legend
+    button says hidden), the work surface fills a good part of the view, and the path is
+    drawn unhidden along its whole length (its pixels lie along the path's projection
+    with the robot, the obstacles and the fields all shown). The canvas afterwards."""
+    assert page.get_by_role("button", name="Reachable area (hidden)").count() == 1
+    assert not h.app.reach_view.layer.visible
+    # the work surface: hiding it changes a good share of the canvas
+    surface = h.app.view._drawn["ceiling"].handle
+    went, _ = pixels_go(page, shown, lambda: setattr(surface, "visible", False), 1)
+    page.wait_for_timeout(500)
+    went = changed(canvas_pixels(page), shown)
+    assert went.mean() >= 0.08, f"the ceiling is {went.mean():.1%} of the first view"
+    shown = pixels_come_back(
+        page, shown, went, lambda: setattr(surface, "visible", True), "work surface", artifacts
+    )
+    # the path: its pixels go where its projection is, nearly everywhere along it
+    path_button = page.get_by_role("button", name="Planned path", exact=True)
+    path_went, _ = pixels_go(page, shown, lambda: path_button.click(force=True), 150)
+    camera = next(iter(h.app.server.get_clients().values())).camera
+    spots = np.asarray(h.app.result.traj.spot)[:: max(1, len(h.app.result.traj.spot) // 200)]
+    sx, sy = path_went.shape[1] / camera.image_width, path_went.shape[0] / camera.image_height
+    near = np.zeros(path_went.shape, dtype=bool)
+    ys, xs = np.nonzero(path_went)
+    for dy in range(-4, 5):  # a path pixel within 4 px of a projected spot counts
+        for dx in range(-4, 5):
+            near[np.clip(ys + dy, 0, near.shape[0] - 1), np.clip(xs + dx, 0, near.shape[1] - 1)] = (
+                True
+            )
+    seen, inside = 0, 0
+    for p in spots:
+        u, v = project(camera, p)
+        x, y = int(np.rint(u * sx)), int(np.rint(v * sy))
+        if 0 <= x < near.shape[1] and 0 <= y < near.shape[0]:
+            inside += 1
+            seen += bool(near[y, x])
+    save_pixels(artifacts / "browser_1_first_view_path.png", shown, path_went)
+    assert inside >= 0.95 * len(spots), f"{inside} of {len(spots)} path samples in the view"
+    assert seen >= 0.85 * inside, f"the path is drawn unhidden at {seen} of {inside} samples"
+    hidden = page.get_by_role("button", name="Planned path (hidden)")
+    return pixels_come_back(page, shown, path_went, lambda: hidden.click(force=True), "path", artifacts)  # fmt: skip
 
 
 def gizmo_arrow(camera: Any, gizmo: Any, box: dict, margin: float = 20.0):

@@ -9,5 +9,7 @@ scene's values back into them after an edit, an undo or a refused value.
 - :mod:`~app.viewer.controls.obstacles`: the obstacle list, its gizmo, add and delete;
 - :mod:`~app.viewer.controls.robot`: the robot on its lift;
 - :mod:`~app.viewer.controls.parameters`: the engine's parameter table as inputs;
+- :mod:`~app.viewer.controls.stations`: the reach study, its heat map and a job of
+  several stations;
 - :mod:`~app.viewer.controls.export`: the export buttons.
 """

@@ -30,13 +30,14 @@ import viser
 from app.viewer import coverage_edits as edits
 from app.viewer import palette
 from app.viewer.actions import Actions
+from app.viewer.clouds import ray_mesh
 from app.viewer.coat import CoatView, legend_html
 from app.viewer.session import PlanResult
 from app.viewer.wiring import Client, set_options, set_value
 from ff3d.errors import SceneError
 from ff3d.geometry import transforms as tf
 from ff3d.planning.trajectory import Trajectory
-from ff3d.scene import Scene, obstacle_mesh
+from ff3d.scene import Scene
 from ff3d.scene.model import COVERAGE_PATTERNS
 
 NONE = "(none)"
@@ -77,7 +78,7 @@ def region_corners(scene: Scene) -> list[tuple[float, ...]]:
 
 def pick_face(scene: Scene, origin: Any, direction: Any) -> tuple[str, int] | None:
     """The work surface and triangle a ray meets first (in the obstacle's own frame, as
-    the app's picking does), or None."""
+    the app's picking does; a scan's fitted surface), or None."""
     o = np.asarray(origin, dtype=np.float64)
     d = np.asarray(direction, dtype=np.float64)
     d = d / np.linalg.norm(d)
@@ -85,7 +86,7 @@ def pick_face(scene: Scene, origin: Any, direction: Any) -> tuple[str, int] | No
     for i, spec in enumerate(scene.obstacles):
         if not spec.work_surface:
             continue
-        mesh, _ = obstacle_mesh(spec, scene.base_dir, f"obstacles[{i}]")
+        mesh = ray_mesh(scene, i)
         T = tf.invert(spec.T_world_obstacle)
         o_l, d_l = T[:3, :3] @ o + T[:3, 3], T[:3, :3] @ d
         locs, _, tri = mesh.ray.intersects_location([o_l], [d_l], multiple_hits=True)

@@ -1,8 +1,9 @@
 """The Obstacles folder and the gizmo on the selected obstacle: select one (from the
 list, or by clicking it with "selects an obstacle"), move or turn it with the gizmo or
 type its position (mm), orientation (roll, pitch, yaw in deg) and size (mm; a mesh: its
-scale), add a box, cylinder or sphere (it appears in free space in front of the robot),
-delete one."""
+scale; a scan has none: it is moved and turned as a whole, its gizmo on its centre),
+make it a work surface or not, add a box, cylinder or sphere (it appears in free space
+in front of the robot), delete one."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
+from app.viewer import clouds
 from app.viewer.actions import Actions
 from app.viewer.controls.path import NONE
 from app.viewer.wiring import set_options, set_value
@@ -30,9 +32,17 @@ def pose_display(o: ObstacleSpec) -> tuple[tuple[float, ...], tuple[float, ...]]
     return xyz, rpy
 
 
-def kind_markdown(o: ObstacleSpec) -> str:
+def kind_markdown(o: ObstacleSpec, scene: Scene | None = None) -> str:
     kind = f"{o.shape}, work surface" if o.work_surface else o.shape
-    return f"**{o.name}** ({kind}): drag its gizmo or type its numbers."
+    if o.cloud is None or scene is None:
+        return f"**{o.name}** ({kind}): drag its gizmo or type its numbers."
+    r = clouds.scene_cloud(scene, [x.name for x in scene.obstacles].index(o.name)).cloud.report
+    what = "scan, work surface" if o.work_surface else "scan"
+    return (
+        f"**{o.name}** ({what}: {r.points_kept:,} points of {r.file}, margin "
+        f"{r.margin_m * 1e3:.1f} mm): a scan is moved and turned as a whole with its gizmo "
+        "or its frame's position and orientation, never resized."
+    )
 
 
 @dataclass
@@ -48,13 +58,14 @@ class ObstacleControls:
     cylinder: viser.GuiVector2Handle
     sphere: viser.GuiNumberHandle[float]
     scale: viser.GuiNumberHandle[float]
+    work_surface: viser.GuiCheckboxHandle
 
     def sync(self, scene: Scene) -> None:
         set_options(self.obstacle, (NONE, *[o.name for o in scene.obstacles]))
         selected = self.actions.selection(scene)[0]
         set_value(self.obstacle, selected or NONE)
         o = scene.obstacle(selected) if selected is not None else None
-        for h in (self.position, self.rotation):
+        for h in (self.position, self.rotation, self.work_surface):
             h.visible = o is not None
         for shape, h in self.sizes().items():
             h.visible = o is not None and o.shape == shape
@@ -64,11 +75,14 @@ class ObstacleControls:
                 "obstacle') to move, turn or resize it."
             )
             return
-        self.pose.content = kind_markdown(o)
+        self.pose.content = kind_markdown(o, scene)
+        set_value(self.work_surface, o.work_surface)
         xyz, rpy = pose_display(o)
         set_value(self.position, xyz)
         set_value(self.rotation, rpy)
-        if o.shape == "mesh":
+        if o.shape == "cloud":
+            pass  # no size: moved and turned as a whole
+        elif o.shape == "mesh":
             set_value(self.scale, o.mesh_scale)
         elif o.shape == "sphere":
             set_value(self.sphere, round(1e3 * o.size[0], 1))
@@ -105,10 +119,14 @@ def build(server: viser.ViserServer, actions: Actions) -> ObstacleControls:
             "Mesh scale", 1.0, step=0.001, visible=False,
             hint="metres per unit of the mesh file (0.001 for a file in mm)",
         )  # fmt: skip
+        work_surface = gui.add_checkbox(
+            "Work surface", False, visible=False,
+            hint="paths may be painted on it (a scan gets a surface fitted to its points)",
+        )  # fmt: skip
         delete = gui.add_button("Delete obstacle", icon=viser.Icon.TRASH)
     c = ObstacleControls(
         actions, obstacle, add_shape, delete, pose, position, rotation, box, cylinder, sphere,
-        scale,
+        scale, work_surface,
     )  # fmt: skip
 
     def selected() -> str:
@@ -131,6 +149,9 @@ def build(server: viser.ViserServer, actions: Actions) -> ObstacleControls:
         rotation, "Orientation",
         lambda v: actions.set_obstacle_pose(selected(), rpy_deg=v),
     )  # fmt: skip
+    wire.on_change(
+        work_surface, "Work surface", lambda v: actions.set_work_surface(selected(), bool(v))
+    )
     for what, h in (("Size", box), ("Size", cylinder), ("Radius", sphere), ("Mesh scale", scale)):
         wire.on_change(h, what, lambda v: actions.set_obstacle_size(selected(), v))
     return c

@@ -86,6 +86,8 @@ class ParameterControls:
     gui: viser.GuiApi
     links_folder: viser.GuiFolderHandle
     inputs: dict[Key, Any]
+    #: "Find a safe plan": the remedies tried on the scene (Actions.find_safe_plan).
+    safe_plan: viser.GuiButtonHandle
     #: One folder per protected link, by its name.
     links: dict[str, viser.GuiFolderHandle] = field(default_factory=dict)
 
@@ -120,12 +122,19 @@ class ParameterControls:
 
 
 def build(gui: viser.GuiApi, actions: Actions, scene: Scene) -> ParameterControls:
+    safe_plan = gui.add_button(
+        "Find a safe plan", icon=viser.Icon.SHIELD_CHECK,
+        hint="Where the exact check finds a collision: plan again with one change at a time "
+        "(damped moments, a stiffer stream spring, the joint-limit field, another IK branch "
+        "at the start, a longer or shorter stream) and apply the first safe one (undoable)",
+    )  # fmt: skip
+    actions.wire.on_click(safe_plan, "Find a safe plan", actions.find_safe_plan)
     inputs: dict[Key, Any] = {}
     for title, name in FOLDERS:
         with gui.add_folder(title):
             for p in group(name):
                 if p.gui:
                     inputs[(p.path, None)] = add_input(gui, actions, p, get_value(scene, p), None)
-    c = ParameterControls(actions, gui, gui.add_folder(LINKS_FOLDER), inputs)
+    c = ParameterControls(actions, gui, gui.add_folder(LINKS_FOLDER), inputs, safe_plan)
     c._build_links(scene)
     return c

@@ -99,7 +99,13 @@ class RobotControls:
                 }
             self.uploaded[name] = content
             files = dict(self.uploaded)
-        gen = self.actions.upload_robot(files)
+        try:
+            gen = self.actions.upload_robot(files)
+        except Exception:
+            if name.lower().endswith((".zip", ".urdf")):  # a refused robot is not kept:
+                with self._lock:  # the next mesh would meet the same refusal
+                    self.uploaded.pop(name, None)
+            raise
         if gen is not None:
             with self._lock:
                 self.uploaded = {}

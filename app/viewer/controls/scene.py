@@ -1,5 +1,6 @@
-"""The Scene folder: the paper's cases, a scene file to open, a mesh file to add as an
-obstacle (in the units it was drawn in)."""
+"""The Scene folder: the paper's cases, a scene file to open, a mesh or scan file to add
+as an obstacle (in the units it was drawn or scanned in): a scan (PLY without faces, PCD,
+LAS/LAZ, E57, XYZ) is checked and kept in the state folder's scan store."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from app.viewer.wiring import set_options, set_value
 from ff3d.data import list_scenes
 from ff3d.scene import Scene
 
-#: The length unit of an uploaded mesh file, in m.
+#: The length unit of an uploaded mesh or scan file, in m.
 MESH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}
 
 
@@ -45,15 +46,18 @@ def build(gui: viser.GuiApi, actions: Actions, scene: Scene) -> SceneControls:
             "Open scene file", icon=viser.Icon.FOLDER_OPEN, mime_type=".yaml,.yml,.json",
             hint="a scene file (YAML or JSON, docs/scene-format.md)",
         )  # fmt: skip
-        units = gui.add_dropdown("Mesh file units", tuple(MESH_UNITS), initial_value="m")
+        units = gui.add_dropdown("File units", tuple(MESH_UNITS), initial_value="m")
         add_mesh = gui.add_upload_button(
-            "Add mesh obstacle", icon=viser.Icon.UPLOAD, mime_type=".stl,.obj,.ply,.glb,.off",
-            hint="STL, OBJ, PLY, GLB or OFF; it appears beside the path, drag it into place",
+            "Add mesh or scan", icon=viser.Icon.UPLOAD,
+            mime_type=".stl,.obj,.ply,.glb,.off,.pcd,.las,.laz,.e57,.xyz",
+            hint="a mesh (STL, OBJ, PLY, GLB, OFF: it appears beside the path, drag it into "
+            "place) or a scan (PLY point cloud, PCD, LAS/LAZ, E57, XYZ: it appears where it "
+            "was scanned)",
         )  # fmt: skip
     wire.on_change(case, "Open case", actions.open_case)
     wire.on_upload(open_scene, "Open", lambda f: actions.open_scene_file(f.name, f.content))
     wire.on_upload(
-        add_mesh, "Add mesh",
-        lambda f: actions.add_mesh(f.name, f.content, MESH_UNITS[units.value]),
+        add_mesh, "Add",
+        lambda f: actions.add_upload(f.name, f.content, MESH_UNITS[units.value]),
     )  # fmt: skip
     return SceneControls(case, description, open_scene, units, add_mesh)

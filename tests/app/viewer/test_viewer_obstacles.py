@@ -10,7 +10,7 @@ import pytest
 
 from app.viewer import AppHandle, editing
 from ff3d.geometry import transforms as tf
-from ff3d.scene.geometry import _mesh_cached
+from ff3d.scene.geometry import _solid_cached, _trimesh_primitive
 from tests.app.conftest import F32, drag, wait_until
 
 
@@ -24,7 +24,7 @@ def test_dragging_an_obstacle_replans_without_rebuilding_meshes(app: AppHandle) 
     assert "**ventilator**" in app.app.controls.obstacles.pose.content
     R = tf.matrix_from_rpy([0.0, 0.0, 0.2]) @ T0[:3, :3]
     target = T0[:3, 3] + [0.0, 0.0, -0.12]  # lower the duct into the stream's way
-    misses = _mesh_cached.cache_info().misses
+    misses = _solid_cached.cache_info().misses, _trimesh_primitive.cache_info().misses
     g = app.session.generation
     drag(app, gizmo, target, tf.quat_from_matrix(R))
     wait_until(lambda: app.session.generation > g, what="edit")
@@ -34,7 +34,8 @@ def test_dragging_an_obstacle_replans_without_rebuilding_meshes(app: AppHandle) 
     np.testing.assert_allclose(T[:3, :3], R, atol=1e-6)
     mesh = app.app.view._drawn["ventilator"].handle
     np.testing.assert_allclose(mesh.position, target, atol=F32)
-    assert _mesh_cached.cache_info().misses == misses  # poses only: no mesh rebuilt
+    # poses only: no triangles, BVH or trimesh mesh rebuilt
+    assert (_solid_cached.cache_info().misses, _trimesh_primitive.cache_info().misses) == misses
     # the fields felt it: the closest obstacle points moved
     assert not np.allclose(r.traj.min_point, r0.traj.min_point[: len(r.traj.min_point)], atol=1e-6)
 

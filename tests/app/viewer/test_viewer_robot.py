@@ -1,7 +1,8 @@
 """The Robot folder in the app (a real ViserServer in process): upload a robot (a .zip
 of its ROS package, or its .urdf and then its meshes one by one) and the path re-plans
 with it; a bad upload says why in the page and the scene stays; pick another arm from
-robots/; move the base with the gizmo or by typing and the path re-plans."""
+robots/; move the base with the gizmo or by typing and the path re-plans; a trimmed
+package (no visual meshes) is drawn with its collision geometry and the warning says so."""
 
 from __future__ import annotations
 
@@ -78,6 +79,33 @@ def test_upload_a_urdf_then_its_meshes(start: Callable[..., AppHandle]) -> None:
     assert r.scene.robot.inline is not None and c.uploaded == {}
 
 
+@pytest.mark.slow
+def test_a_trimmed_package_is_drawn_with_its_collision_geometry(
+    start: Callable[..., AppHandle], tmp_path: Path
+) -> None:
+    from tests.ff3d.kinematics.test_trimmed_package import LINKS, trimmed_package
+
+    h = start(SCENE)
+    c = h.app.controls.robot
+    trimmed_package(tmp_path)  # the visual meshes left out, the collision meshes kept
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for p in sorted((tmp_path / PKG.name).rglob("*")):
+            if p.is_file():
+                z.write(p, p.relative_to(tmp_path).as_posix())
+    g = h.session.generation
+    upload(c.upload, "trimmed.zip", buf.getvalue())
+    r = _drawn_after(h, g)
+    assert r.error is None and r.traj is not None and r.traj.completed
+    assert "Note: the visual meshes of 7 link(s) are missing" in _message(h)
+    drawn = h.app.drawing.robot
+    assert drawn is not None and drawn.collision  # the collision meshes, one per link
+    assert len(drawn.meshes) == len(LINKS) and drawn.links == frozenset(LINKS)
+    assert all(len(m.vertices) > 0 for m, _, _ in drawn.meshes)
+    shown = lambda: [t.content for t in h.app.controls.status.warning_texts]  # noqa: E731
+    wait_until(lambda: any("visual meshes" in t for t in shown()), what="the warning shown")
+
+
 def test_a_bad_upload_says_why_and_the_scene_stays(start: Callable[..., AppHandle]) -> None:
     h = start(SCENE)
     c = h.app.controls.robot
@@ -125,7 +153,10 @@ def test_pick_a_robot_and_move_its_base(start: Callable[..., AppHandle]) -> None
     c.robot.value = "ur10e"  # a user's pick in the dropdown
     r = _drawn_after(h, g)
     assert r.scene.robot.urdf == "ur10e" and r.prepared.ik.kind == "numeric"
-    assert [f.link for f in r.scene.fields] == ["stream", "forearm_link", "upper_arm_link"]
+    assert [(f.name, f.link) for f in r.scene.fields] == [
+        ("stream", "stream"), ("forearm", "forearm_link"), ("upper_arm", "upper_arm_link"),
+        ("wrist", "wrist_2_link"), ("flange", "wrist_3_link"), ("tool", "tool0"),
+    ]  # fmt: skip
     assert "IK: numeric" in c.info.content and "Robot 'ur10e': numeric IK" in _message(h)
     # the base gizmo: the lift moves and the whole path re-plans
     c.move.value = True

@@ -97,9 +97,13 @@ def test_the_legend_shows_and_hides_each_kind(app: AppHandle) -> None:
     d, legend = app.app.drawing, app.app.controls.view.legend
     app.app.controls.compare.show.value = True
     frames = {**d.layers, **app.app.actions.layers}
+    # what is off at first (the reach dots cover the path) says so, and its layer is off
+    assert not frames["reach"].visible and legend["reach"].label.endswith("(hidden)")
+    legend["reach"].value = True  # click: shown
+    assert frames["reach"].visible and not legend["reach"].label.endswith("(hidden)")
     for k in KINDS:
         before = d.ghost.shown if k.key == "ghost" else frames[k.key].visible
-        assert before
+        assert before, k.key
         legend[k.key].value = True  # click: hidden
         hidden = d.ghost.root.visible if k.key == "ghost" else frames[k.key].visible
         assert not hidden, k.key
