@@ -7,6 +7,7 @@ writes the numbers as JSON (as kept in ``benchmarks/results/``).
 
 - :mod:`.engine`: the paper cases (plan, exact check, field against FCL), the
   kinematics, the scaling with the number of obstacle triangles;
+- :mod:`.step_profile`: case 1's step taken apart, its exact check, against the targets;
 - :mod:`.coverage`: a coverage raster's generation, its coat, a 10,000-step deposit;
 - :mod:`.viewer`: the app (drag to plan drawn, bytes per tab, memory), run in a process
   of its own; :mod:`.driver` delivers its gizmo drags, :mod:`.chromium` opens its tabs;
@@ -42,6 +43,20 @@ def bench_app(quick: bool) -> dict[str, Any]:
     return out
 
 
+def _startup_rows(startup: dict[str, Any]) -> dict[str, Any]:
+    """The start-up section and its headline rows (the command line, the first run)."""
+    first = startup["first_run"]
+    return {
+        "startup": startup,
+        "cli_plan_wall_s": startup["cli_plan"]["median_s"],
+        "cli_help_wall_s": startup["cli_help"]["median_s"],
+        "compile_s": first["compile"]["wall_s"],
+        "first_plan_max_s": max(t["wall_s"] for t in first["scenes"].values()),
+        "app_first_plan_s": first["app"]["verified_s"],
+        "api_first_plan_s": first["api"]["first_plan_s"],
+    }
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     """Every measurement, as one dict (the ``--json`` file)."""
     from app.bench.engine import CASES, bench_case, bench_kinematics, bench_scaling
@@ -54,6 +69,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         result["cases"][name] = bench_case(name, repeats)
     print("bench: kinematics ...", file=sys.stderr, flush=True)
     result.update(bench_kinematics(repeats))
+    print("bench: the step loop ...", file=sys.stderr, flush=True)
+    from app.bench.step_profile import bench_step_loop
+
+    result["step_loop"] = bench_step_loop(repeats)
     print("bench: robots ...", file=sys.stderr, flush=True)
     from app.bench.robots import bench_robots
 
@@ -72,15 +91,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     print("bench: command line ...", file=sys.stderr, flush=True)
     from app.bench.startup import bench_startup
 
-    startup = bench_startup(quick)
-    result["startup"] = startup
-    result["cli_plan_wall_s"] = startup["cli_plan"]["median_s"]
-    result["cli_help_wall_s"] = startup["cli_help"]["median_s"]
-    first = startup["first_run"]
-    result["compile_s"] = first["compile"]["wall_s"]
-    result["first_plan_max_s"] = max(t["wall_s"] for t in first["scenes"].values())
-    result["app_first_plan_s"] = first["app"]["verified_s"]
-    result["api_first_plan_s"] = first["api"]["first_plan_s"]
+    result.update(_startup_rows(bench_startup(quick)))
     print("bench: app ...", file=sys.stderr, flush=True)
     app = bench_app(quick)
     result["app"] = app

@@ -15,12 +15,16 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from ff3d._compile import key_on_sources
 from ff3d.data import scene_file
-from ff3d.geometry.bvh import STACK_SIZE
+from ff3d.geometry.focal import STACK_SIZE, focal_work
 from ff3d.pipeline.plan import plan
 from ff3d.planning.field import field_force_nb, kernel_fields
 from ff3d.planning.planner import prepare
 from ff3d.scene import ObstacleSpec, Scene, load_scene
+
+# this module's kernel inlines the field query: keyed on every kernel source (ff3d._compile)
+key_on_sources(__file__)
 
 CASES = ("case1_ceiling", "case2_wall", "case3_ventilator")
 PAPER_STEP_MS = 41.0  # MATLAB 7.1 on a Pentium 4 2.8 GHz: 63 s for 1530 steps (section 4)
@@ -76,6 +80,7 @@ def _fields_nb(foci, fields, obstacles, dt):  # pragma: no cover - compiled
     hints = np.full((n_f, 2), -1, dtype=np.int64)
     prev_p1 = np.zeros((n_f, 3))
     stack = np.empty(STACK_SIZE + obstacles[0].shape[0], dtype=np.int64)
+    work = focal_work(obstacles[0].shape[0])
     point = np.empty(3)
     force = np.empty(3)
     total = 0.0
@@ -85,7 +90,7 @@ def _fields_nb(foci, fields, obstacles, dt):  # pragma: no cover - compiled
             law = (kf[f], kp[f], er[f], speed_mode[f], er_floor[f], v_max[f])
             cx, _, _, _ = field_force_nb(
                 P1, foci[k, f, 1], law, prev_p1, k > 0, dt, True, obstacles, hints, f, stack,
-                point, force,
+                work, point, force,
             )  # fmt: skip
             prev_p1[f] = P1
             total += cx + force[0]

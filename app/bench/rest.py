@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -24,20 +25,27 @@ import uvicorn
 from app.api import ApiSettings, create_api
 from app.bench.engine import CASES
 from app.service.defaults import DEFAULT_HOST
+from app.service.pool import PlanPool
 
 SCENE = CASES[0]
 BATCH = 32
 
 
 @contextmanager
-def api_server(workers: int) -> Iterator[str]:
-    """A uvicorn server on a free loopback port, its pool warm; yields the base URL."""
+def api_server(
+    workers: int,
+    settings: ApiSettings | None = None,
+    scans_dir: Path | None = None,
+    pool: PlanPool | None = None,
+) -> Iterator[str]:
+    """A uvicorn server on a free loopback port, its pool warm; yields the base URL
+    (``settings`` default to ``workers`` workers; ``scans_dir``: its scan store; ``pool``:
+    a warm pool it shares, :func:`app.api.main.create_api`)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.bind((DEFAULT_HOST, 0))
     port = sock.getsockname()[1]
-    server = uvicorn.Server(
-        uvicorn.Config(create_api(ApiSettings(workers=workers)), log_level="warning")
-    )
+    api = create_api(settings or ApiSettings(workers=workers), scans_dir=scans_dir, pool=pool)
+    server = uvicorn.Server(uvicorn.Config(api, log_level="warning"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
     while not server.started:

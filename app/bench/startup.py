@@ -10,8 +10,9 @@ warm-up run, then repeats; the median and the fastest are kept, the fastest bein
 best estimate of the command's own time on a machine that others share). The CPU time
 of the child (user + system) is kept beside, as a figure that the load on the machine
 changes less, and so is a reference: a fresh interpreter importing only the third-party
-modules that ``ff3d plan`` needs today (numpy, numba with its target, scipy's BLAS,
-trimesh, yourdfpy, python-fcl, PyYAML), the part of its time that ff3d's own code does
+modules that ``ff3d plan`` of case 1 needs today (numpy, numba with its target and the
+scipy.linalg it loads for BLAS, PyYAML, lxml; a scene of boxes and cylinders imports
+neither trimesh, yourdfpy nor python-fcl), the part of its time that ff3d's own code does
 not decide.
 
 Warm caches are numba's (the warm-up run fills it) and Python's bytecode of ``ff3d`` and
@@ -39,7 +40,7 @@ FF3D = [sys.executable, "-m", "app.main"]
 #: garbage collector as the command sets it (app.main.ONE_SHOT_COMMANDS).
 PLAN_IMPORTS = (
     "import gc; gc.set_threshold(10_000, *gc.get_threshold()[1:]);"
-    " import numpy, numba, scipy.linalg, trimesh, yourdfpy, fcl, yaml;"
+    " import numpy, numba, scipy.linalg, yaml, lxml.etree;"
     " from numba.core.registry import cpu_target;"  # numba's target, as the first
     " cpu_target.target_context.refresh(); cpu_target.typing_context.refresh();"  # kernel
     " gc.freeze()"

@@ -11,6 +11,10 @@ def table(r: dict[str, Any]) -> str:
     lines = ["ff3d bench" + (" (quick)" if r["quick"] else ""), ""]
     lines += _cases(r)
     lines += ["", _kinematics(r), ""]
+    if "step_loop" in r:
+        from app.bench.step_profile import lines as step_lines
+
+        lines += [*step_lines(r["step_loop"]), ""]
     if "robots" in r:
         from app.bench.robots import table as robot_lines
 

@@ -312,12 +312,7 @@ def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[st
             pages.append(page)
         # Playwright delivers its events only while it is called: wait in it
         pump = pages[0].wait_for_timeout
-        deadline = time.monotonic() + 90
-        while len(h.server.get_clients()) < n_clients:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"{n_clients} tabs did not connect within 90 s")
-            pump(100)
-        pump(3000)  # the initial scene sent to every tab
+        _wait_connected(h, n_clients, pump)
         rss_idle = rss_mib()
         app.playback.seek(0.0)
         app.playback.play()
@@ -337,6 +332,17 @@ def measure_clients(h: AppHandle, seconds: float, n_clients: int = 3) -> dict[st
         "server_rss_mib_no_client": rss_before,
         "server_rss_mib_3_clients": max(rss_idle, rss_playing),
     }
+
+
+def _wait_connected(h: AppHandle, n_clients: int, pump: Any) -> None:
+    """Until ``n_clients`` tabs are connected (at most 90 s), then 3 s for the initial
+    scene sent to each; ``pump(ms)`` waits inside Playwright."""
+    deadline = time.monotonic() + 90
+    while len(h.server.get_clients()) < n_clients:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{n_clients} tabs did not connect within 90 s")
+        pump(100)
+    pump(3000)
 
 
 def measure_app(quick: bool = False, browser: bool = True) -> dict[str, Any]:
