@@ -102,10 +102,13 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
     def guard() -> None:
         time.sleep(EXIT_GRACE_S)
-        sys.stderr.write(f"the run did not exit {EXIT_GRACE_S:.0f} s after its summary:\n")
+        sys.stderr.write(
+            f"the run did not exit {EXIT_GRACE_S:.0f} s after its summary (its status"
+            f" stands: {status}); what held it:\n"
+        )
         faulthandler.dump_traceback(all_threads=True)
         sys.stderr.flush()
-        os._exit(status or 1)
+        os._exit(status)
 
     threading.Thread(target=guard, name="ff3d-exit-guard", daemon=True).start()
 
