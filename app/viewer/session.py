@@ -165,6 +165,10 @@ class Session:
         self._taken = 0  # the generation the planner last took
         self._latest: PlanResult | None = None
         self._check_box: PlanResult | None = None  # the checker's mailbox
+        # Held from a result's update to the end of its listeners' calls: the planner
+        # and the checker publish on two threads, and a plan heard after its own check
+        # would be drawn over it (the check lost, its chart blank, "checking" for good).
+        self._emit_lock = threading.RLock()
         self._closed = False
         self._listeners: list[Listener] = []
         self._scene_listeners: list[SceneListener] = []
@@ -428,16 +432,17 @@ class Session:
                 self._taken = gen
             self._enter(gen, "planning")
             result = self._plan_one(gen, scene, edited_at)
-            with self._cond:
-                if self._closed:
-                    return
-                if gen != self._generation:
-                    continue  # superseded while planning: never drawn
-                self._latest = result
-                if result.traj is not None:
-                    self._check_box = result
-                self._cond.notify_all()
-            self._emit(result, "plan")
+            with self._emit_lock:  # heard before the checker can publish its check
+                with self._cond:
+                    if self._closed:
+                        return
+                    if gen != self._generation:
+                        continue  # superseded while planning: never drawn
+                    self._latest = result
+                    if result.traj is not None:
+                        self._check_box = result
+                    self._cond.notify_all()
+                self._emit(result, "plan")
 
     def _plan_one(self, gen: int, scene: Scene, edited_at: float) -> PlanResult:
         t0 = time.perf_counter()
@@ -527,21 +532,23 @@ class Session:
         self._publish(gen, compare=dataclasses.replace(cmp, verification=v), compare_state="done")
 
     def _publish(self, gen: int, *, verification: Any = None, **changes: Any) -> bool:
-        """Update the newest result if it still is ``gen``; False if it is stale."""
-        with self._cond:
-            r = self._latest
-            if self._closed or r is None or r.generation != gen or gen != self._generation:
-                return False
-            if verification is not None and r.traj is not None:
-                changes["traj"] = dataclasses.replace(r.traj, verification=verification)
-            r = dataclasses.replace(r, **changes)
-            self._latest = r
-            self._cond.notify_all()
-        if "compare_state" in changes and changes["compare_state"] != "pending":
-            what = "compare_verify"
-        else:
-            what = "compare" if "compare" in changes else "verify"
-        self._emit(r, what)
+        """Update the newest result if it still is ``gen``; False if it is stale. The
+        listeners hear the updates in the order they were made (:attr:`_emit_lock`)."""
+        with self._emit_lock:
+            with self._cond:
+                r = self._latest
+                if self._closed or r is None or r.generation != gen or gen != self._generation:
+                    return False
+                if verification is not None and r.traj is not None:
+                    changes["traj"] = dataclasses.replace(r.traj, verification=verification)
+                r = dataclasses.replace(r, **changes)
+                self._latest = r
+                self._cond.notify_all()
+            if "compare_state" in changes and changes["compare_state"] != "pending":
+                what = "compare_verify"
+            else:
+                what = "compare" if "compare" in changes else "verify"
+            self._emit(r, what)
         return True
 
     def _emit(self, result: PlanResult, what: str) -> None:
