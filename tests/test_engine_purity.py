@@ -5,7 +5,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow
 def test_ff3d_imports_without_viser_fastapi_pydantic() -> None:
     code = (
         "import sys, importlib, pkgutil, ff3d\n"

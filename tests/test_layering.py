@@ -139,6 +139,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
+@pytest.mark.slow
 def test_the_scan_sees_the_project() -> None:
     assert {
         "ff3d.planning.planner",
@@ -150,6 +151,7 @@ def test_the_scan_sees_the_project() -> None:
     assert "ff3d.verification.check" not in project_graph()["ff3d.planning.planner"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
 def test_package_imports_only_what_it_may(package: str) -> None:
     bad = [
@@ -162,6 +164,7 @@ def test_package_imports_only_what_it_may(package: str) -> None:
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("package", ["ff3d", "app"])
 def test_no_code_is_loaded_by_string_or_file_path(package: str) -> None:
     bad = [
@@ -173,6 +176,7 @@ def test_no_code_is_loaded_by_string_or_file_path(package: str) -> None:
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.slow
 def test_no_import_circles() -> None:
     cycle = find_cycle(project_graph())
     assert cycle is None, "import circle: " + " -> ".join(cycle or [])
@@ -235,6 +239,7 @@ def test_an_upward_import_breaks_the_layers(tmp_path: Path, upward: str) -> None
     assert "toy.low is not allowed to import toy.high" in r.stdout, r.stdout
 
 
+@pytest.mark.slow
 def test_the_toy_package_passes_without_the_upward_import(tmp_path: Path) -> None:
     _toy_package(tmp_path, "VALUE = 1\n")
     r = _lint_imports(tmp_path, pythonpath=tmp_path)

@@ -166,6 +166,7 @@ def test_robots_lists_the_denso_arms(client: TestClient) -> None:
     assert all(lo < hi for lo, hi in arm["joint_limits_rad"])
 
 
+@pytest.mark.slow
 def test_scenes_lists_every_scene_file(client: TestClient) -> None:
     listed = client.get("/scenes").json()["scenes"]
     assert [s["name"] for s in listed] == list_scenes()
@@ -220,6 +221,7 @@ def test_inline_mesh_file_outside_scenes_is_refused(client: TestClient, file: st
     assert "outside" in detail(r)[0]["msg"] or "absolute" in detail(r)[0]["msg"]
 
 
+@pytest.mark.slow
 def test_docs_and_openapi_have_an_example_for_every_endpoint(client: TestClient) -> None:
     assert client.get("/docs").status_code == 200
     spec = client.get("/openapi.json").json()

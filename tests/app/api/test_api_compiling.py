@@ -28,6 +28,7 @@ def client() -> Iterator[TestClient]:
         yield c
 
 
+@pytest.mark.slow
 def test_plans_are_refused_with_retry_after_while_compiling_then_made(client: TestClient) -> None:
     t0 = time.monotonic()
     health = client.get("/health").json()

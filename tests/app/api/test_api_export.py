@@ -53,6 +53,7 @@ def _numbers(r: httpx.Response) -> dict[str, Any]:
     return json.loads(r.headers["x-ff3d-export"])  # type: ignore[no-any-return]
 
 
+@pytest.mark.slow
 def test_a_timed_plan_answers_robot_export_and_timed(http: httpx.Client, timed_doc: dict[str, Any]) -> None:  # fmt: skip
     p = PlanResponse.model_validate(timed_doc)
     assert p.timed is not None and p.robot is not None and p.export is not None
@@ -123,6 +124,7 @@ def test_export_of_a_plan_request_plans_it_timed_first(http: httpx.Client, tmp_p
     )
 
 
+@pytest.mark.slow
 def test_every_refusal_names_its_field(http: httpx.Client, timed_doc: dict[str, Any]) -> None:
     def export(body: dict[str, Any]) -> dict[str, Any]:
         r = http.post("/export", json=body)
@@ -154,6 +156,7 @@ def test_every_refusal_names_its_field(http: httpx.Client, timed_doc: dict[str, 
     assert r.status_code == 422 and _detail(r)["loc"] == ["body", "speed_scale"]
 
 
+@pytest.mark.slow
 def test_a_colliding_plan_is_refused_unless_forced(http: httpx.Client) -> None:
     beam = {**SCENE, "obstacles": [*SCENE["obstacles"], BEAM]}
     r = http.post("/export", json={"request": {"scene": beam}, "format": "urscript"})

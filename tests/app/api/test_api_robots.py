@@ -110,6 +110,7 @@ def _detail(r: httpx.Response) -> tuple[list[Any], str]:
     return d["loc"], d["msg"]
 
 
+@pytest.mark.slow
 def test_inline_robot_errors_name_the_field(base_url: str) -> None:
     robot = _inline_kuka()
     xxe = '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]><robot name="&x;"/>'
@@ -151,6 +152,7 @@ def test_plan_a_robot_sent_as_its_package_zip(base_url: str) -> None:
         assert s.min_clearance_m == pytest.approx(named["summary"]["min_clearance_m"], abs=1e-9)
 
 
+@pytest.mark.slow
 def test_a_bad_robot_zip_is_a_422_naming_what(base_url: str) -> None:
     urdf = (PKG / "urdf" / "kr6r700sixx.urdf").read_bytes()
     bomb = {"robot.urdf": urdf, "meshes/huge.stl": b"\0" * (64 * 2**20 + 1)}
@@ -173,6 +175,7 @@ def test_a_bad_robot_zip_is_a_422_naming_what(base_url: str) -> None:
         assert r.status_code == 422 and "not both" in r.text
 
 
+@pytest.mark.slow
 def test_per_link_overrides_on_a_derived_robot(base_url: str) -> None:
     with httpx.Client(base_url=base_url, timeout=300) as http:
         r = http.post(

@@ -180,6 +180,7 @@ def test_plan_stopped_by_ik_exits_1(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert s["ik_failures"][0]["step"] == s["steps"]
 
 
+@pytest.mark.slow
 def test_plan_that_fails_at_the_first_step(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -224,6 +225,7 @@ def _bad_scenes(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case", ["unknown key", "missing mesh", "nan", "negative dt", "nan in a field"]
 )

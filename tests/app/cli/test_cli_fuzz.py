@@ -77,6 +77,7 @@ def check_in_process(
     return rc
 
 
+@pytest.mark.slow
 @settings(SETTINGS, max_examples=30)
 @given(data=st.data())
 def test_ff3d_check_of_any_scene_text_exits_cleanly(

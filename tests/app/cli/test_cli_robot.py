@@ -31,6 +31,7 @@ def test_robot_by_name_opw_with_signs_and_offsets(capsys) -> None:
     assert "reach: 0.78" in out and "warnings: none" in out
 
 
+@pytest.mark.slow
 def test_robot_numeric_and_warnings(capsys, tmp_path: Path) -> None:
     code, out, _ = _run(capsys, "robot", "ur10e")
     assert code == EXIT_OK

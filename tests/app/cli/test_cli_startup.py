@@ -61,6 +61,7 @@ def test_a_server_command_keeps_the_defaults() -> None:
 NOT_FOR_PRIMITIVES = ("trimesh", "networkx", "scipy.sparse", "scipy.spatial", "fcl", "yourdfpy")
 
 
+@pytest.mark.slow
 def test_a_plan_of_primitives_imports_no_mesh_library(tmp_path: Path) -> None:
     plan = tmp_path / "case1.json"
     code = (

@@ -124,6 +124,7 @@ def test_a_token_link_sets_a_cookie_that_lets_a_browser_read_but_not_write(api: 
     assert api.get("/docs?token=wrong-token-0123456789", follow_redirects=False).status_code == 401
 
 
+@pytest.mark.slow
 def test_cors_is_off_by_default_and_on_for_the_origins_given() -> None:
     preflight = {"Origin": "http://elsewhere.example", "Access-Control-Request-Method": "POST"}
     off = TestClient(create_api(ApiSettings(workers=1)))

@@ -127,6 +127,7 @@ def test_long_plans_are_bucketed_without_losing_peaks() -> None:
     assert bucket(-x, 100, how="min").min() == -7.0
 
 
+@pytest.mark.slow
 def test_playback_moves_robot_and_cursor(app: AppHandle) -> None:
     traj = app.app.result.traj
     p = app.app.controls.playback
@@ -149,6 +150,7 @@ def test_playback_moves_robot_and_cursor(app: AppHandle) -> None:
     assert app.app.drawing.step == 200
 
 
+@pytest.mark.slow
 def test_a_late_playback_frame_never_overwrites_the_paused_time(app: AppHandle) -> None:
     # many pauses and seeks while playing fast: after each pause, the slider, the cursor
     # and the robot all show the clock's time (a frame read before the pause is dropped)
@@ -166,6 +168,7 @@ def test_a_late_playback_frame_never_overwrites_the_paused_time(app: AppHandle) 
         assert p.time.value == pytest.approx(3.0 * i) and app.app.charts.cursor_time == 3.0 * i
 
 
+@pytest.mark.slow
 def test_fields_off_comparison_lists_and_marks_what_it_hits(app: AppHandle) -> None:
     r = app.session.wait(what="compare_verify")
     app.app.wait_drawn(r.generation)
@@ -198,6 +201,7 @@ def test_fields_off_comparison_lists_and_marks_what_it_hits(app: AppHandle) -> N
     assert not d.ghost.robot.painted()
 
 
+@pytest.mark.slow
 def test_warnings_are_whole_name_bodies_and_jump_with_a_highlight(app: AppHandle) -> None:
     g = app.session.generation
     app.app.controls.parameters.input("planner.fields").value = False
@@ -228,6 +232,7 @@ def test_warnings_are_whole_name_bodies_and_jump_with_a_highlight(app: AppHandle
     assert not app.app.drawing.robot.painted() and app.app.view.highlighted is None
 
 
+@pytest.mark.slow
 def test_an_exact_check_is_shown_after_its_plan_and_timed(app: AppHandle) -> None:
     r = app.session.wait(what="verify")
     g = r.generation

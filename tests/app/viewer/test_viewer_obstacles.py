@@ -14,6 +14,7 @@ from ff3d.scene.geometry import _solid_cached, _trimesh_primitive
 from tests.app.conftest import F32, drag, wait_until
 
 
+@pytest.mark.slow
 def test_dragging_an_obstacle_replans_without_rebuilding_meshes(app: AppHandle) -> None:
     r0 = app.app.result
     app.app.controls.obstacles.obstacle.value = "ventilator"
@@ -40,6 +41,7 @@ def test_dragging_an_obstacle_replans_without_rebuilding_meshes(app: AppHandle) 
     assert not np.allclose(r.traj.min_point, r0.traj.min_point[: len(r.traj.min_point)], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_dragging_the_work_surface_carries_the_path(app: AppHandle) -> None:
     app.app.controls.obstacles.obstacle.value = "ceiling"
     T0 = app.session.scene.obstacle("ceiling").T_world_obstacle
@@ -147,6 +149,7 @@ def test_position_orientation_and_size_are_typed_in_mm_and_deg(app: AppHandle) -
     assert app.session.scene.obstacles[-1].size == pytest.approx((0.3, 0.1, 0.05))
 
 
+@pytest.mark.slow
 def test_a_new_obstacle_appears_in_free_space_in_front_of_the_robot(app: AppHandle) -> None:
     scene = app.session.scene
     base, ahead = editing._in_front(scene)
@@ -166,6 +169,7 @@ def test_a_new_obstacle_appears_in_free_space_in_front_of_the_robot(app: AppHand
     assert r.traj is not None and r.traj.completed
 
 
+@pytest.mark.slow
 def test_only_the_selected_item_shows_a_gizmo(app: AppHandle) -> None:
     view, c = app.app.view, app.app.controls
     c.obstacles.obstacle.value = "flank"

@@ -84,6 +84,7 @@ def test_a_parameter_change_replans(app: AppHandle) -> None:
     assert "fields off" in app.app.controls.status.summary.content
 
 
+@pytest.mark.slow
 def test_undo_restores_parameters_and_inputs(app: AppHandle) -> None:
     kp = app.app.controls.parameters.input("fields[].kp", "forearm")
     kp.value = 1.2
@@ -113,6 +114,7 @@ def test_a_row_added_to_the_table_is_an_input_with_no_change_to_the_app(monkeypa
     assert h.app.wait_drawn(g + 1).scene.stream.spot_margin_m == pytest.approx(0.03)
 
 
+@pytest.mark.slow
 def test_the_summary_shows_the_oscillation_measure_and_clearance_by_body(start) -> None:
     """case2_corner in the paper's switching and then in the damped mode, chosen in the
     Parameters tab: the status gives each plan's oscillation measure (as the plan's

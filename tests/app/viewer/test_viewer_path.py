@@ -33,6 +33,7 @@ def test_clicks_on_the_work_surface_add_waypoints_and_plan(app: AppHandle) -> No
     assert waypoint.value == "2"  # the new one is selected
 
 
+@pytest.mark.slow
 def test_a_click_off_the_work_surfaces_says_so_and_changes_nothing(app: AppHandle) -> None:
     scene, g = app.session.snapshot()
     wall = scene.obstacle("wall").T_world_obstacle[:3, 3]
@@ -42,6 +43,7 @@ def test_a_click_off_the_work_surfaces_says_so_and_changes_nothing(app: AppHandl
     assert app.session.generation == g and app.session.scene is scene
 
 
+@pytest.mark.slow
 def test_the_click_mode_selects_obstacles_or_does_nothing(app: AppHandle) -> None:
     c = app.app.controls.path
     scene, g = app.session.snapshot()
@@ -116,6 +118,7 @@ def test_a_click_out_of_reach_is_refused_and_says_why(app: AppHandle) -> None:
     assert app.session.generation == g and app.session.scene is scene
 
 
+@pytest.mark.slow
 def test_a_waypoint_dragged_out_of_reach_is_marked_before_planning(app: AppHandle) -> None:
     app.app.controls.path.waypoint.value = "3"
     g = app.session.generation
@@ -131,6 +134,7 @@ def test_a_waypoint_dragged_out_of_reach_is_marked_before_planning(app: AppHandl
     assert r.traj is None or r.traj.ik_failure is not None  # and the plan agrees
 
 
+@pytest.mark.slow
 def test_the_reachable_part_of_the_work_surface_is_shaded(app: AppHandle) -> None:
     sample = app.app.reach_view.wait()
     assert sample is not None and 0.05 < sample.fraction < 0.95

@@ -13,6 +13,7 @@ import zipfile
 from typing import Any
 
 import numpy as np
+import pytest
 
 from app.viewer import AppHandle
 from app.viewer.controls.export import PROGRAM_FORMATS
@@ -37,6 +38,7 @@ def _click_download(h: AppHandle, fmt: str) -> list[tuple[Any, ...]]:
     return seen
 
 
+@pytest.mark.slow
 def test_download_program_runs_on_the_task_worker_and_reads_back(app: AppHandle) -> None:
     r = app.session.wait(what="verify", timeout=EXPORT_S)
     app.app.wait_drawn(r.generation)
@@ -61,6 +63,7 @@ def test_download_program_runs_on_the_task_worker_and_reads_back(app: AppHandle)
     assert "Exported ff3d_case1_ceiling.zip" in app.app.messages.markdown.content
 
 
+@pytest.mark.slow
 def test_a_refused_program_says_why(app: AppHandle) -> None:
     session = app.session
     # a setting the controller cannot address: URScript's outputs are 0..7

@@ -29,6 +29,7 @@ def _click(h: AppHandle) -> list[tuple[str | None, str]]:
     return seen
 
 
+@pytest.mark.slow
 def test_a_safe_plan_needs_no_remedy(app: AppHandle) -> None:
     r = app.session.wait(what="verify", timeout=SEARCH_S)
     before = app.session.scene

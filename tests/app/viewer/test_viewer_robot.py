@@ -106,6 +106,7 @@ def test_a_trimmed_package_is_drawn_with_its_collision_geometry(
     wait_until(lambda: any("visual meshes" in t for t in shown()), what="the warning shown")
 
 
+@pytest.mark.slow
 def test_a_bad_upload_says_why_and_the_scene_stays(start: Callable[..., AppHandle]) -> None:
     h = start(SCENE)
     c = h.app.controls.robot

@@ -57,6 +57,7 @@ def test_the_case_picker_opens_another_case(app: AppHandle) -> None:
     assert app.app.wait_drawn().scene.name == "case1_ceiling"
 
 
+@pytest.mark.slow
 def test_uploads_good_and_bad(app: AppHandle) -> None:
     c, message = app.app.controls.scene, app.app.messages.markdown
     before = app.session.scene
@@ -90,12 +91,14 @@ def test_uploads_good_and_bad(app: AppHandle) -> None:
     assert app.app.wait_drawn().scene.source == "mine.yaml"
 
 
+@pytest.mark.slow
 def test_a_bug_is_reported_as_a_bug_not_as_the_users_mistake(app: AppHandle) -> None:
     app.app.wire.attempt("Try", None, lambda: {}["missing"])
     text = app.app.messages.markdown.content
     assert "internal error (KeyError" in text and "details are in the log" in text
 
 
+@pytest.mark.slow
 def test_the_robot_can_be_hidden_and_stands_on_its_lift(app: AppHandle) -> None:
     c = app.app.controls.robot
     base = app.session.scene.robot.T_world_base[:3, 3]

@@ -30,6 +30,7 @@ def viewer() -> Iterator[AppHandle]:
         h.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(NASTY))
 def test_a_nasty_scene_upload_is_refused_by_name(viewer: AppHandle, name: str) -> None:
     text, msg, field = NASTY[name]

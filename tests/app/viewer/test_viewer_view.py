@@ -40,6 +40,7 @@ def in_view(view: camera.View, points: np.ndarray, aspect: float) -> np.ndarray:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", case_names())
 def test_each_case_is_framed_on_robot_and_path_from_above_the_floor(case: str) -> None:
     scene = load_scene(scene_file(case))
@@ -178,6 +179,7 @@ def test_compiling_is_what_numba_says_and_shown_with_its_time() -> None:
     assert work_state(24.0, 1, None).percent > w.percent
 
 
+@pytest.mark.slow
 def test_the_points_framed_are_the_robots_links_at_the_step_drawn(app: AppHandle) -> None:
     r = app.app.wait_drawn()
     robot = r.prepared.robot

@@ -311,6 +311,7 @@ def test_an_untimed_plan_is_refused(coverage_doc: dict[str, Any]) -> None:
     assert r.retimed and r.forced  # timed now, exported with the warning
 
 
+@pytest.mark.slow
 def test_a_jobs_station_is_exported_and_a_plan_has_none(coverage_doc: dict[str, Any]) -> None:
     job = {"format": COVER_FORMAT, "stations": [{"index": 0, "plan": _doc(coverage_doc)},
                                                 {"index": 1, "plan": _doc(coverage_doc)}]}  # fmt: skip

@@ -41,6 +41,7 @@ def test_box_is_trimeshs() -> None:
     assert made_some >= 280
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sections", [8, 9, 31, 96, 97, 500, 4096])
 def test_cylinder_is_trimeshs(sections: int) -> None:
     made_some = 0

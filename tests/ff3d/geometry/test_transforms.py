@@ -35,6 +35,7 @@ def test_so3_log_nb_near_pi_and_zero(rng: np.random.Generator) -> None:
             np.testing.assert_allclose(got, R, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_quaternions_wxyz(rng: np.random.Generator) -> None:
     R = tf.so3_exp(rng.normal(size=(50, 3)))
     q = tf.quat_from_matrix(R)
@@ -71,6 +72,7 @@ def test_se3_exp_log_invert_compose(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(tf.transform_points(Ti, tf.transform_points(T, p)), p, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_slerp_and_interpolate(rng: np.random.Generator) -> None:
     R0, R1 = tf.so3_exp(rng.normal(size=(2, 3)))
     mid = tf.slerp(R0, R1, 0.5)
@@ -109,6 +111,7 @@ def test_fused_multiply_add_rounds_once() -> None:
     assert (1.0 + e) * (1.0 - e) - 1.0 == 0.0
 
 
+@pytest.mark.slow
 def test_small_products_match_numpy(rng: np.random.Generator) -> None:
     import numba as nb
 

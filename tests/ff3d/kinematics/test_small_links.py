@@ -80,6 +80,7 @@ def test_d_min_holds_each_small_links_geometry(name: str, urdf: Path) -> None:
         assert b_max - b_min == pytest.approx(SMALL_LINK_SHELL_M, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_enclosing_foci_is_the_smallest_on_its_axis(rng: np.random.Generator) -> None:
     for _ in range(50):
         pts = rng.normal(size=(200, 3)) * rng.uniform(0.01, 0.3, size=3)

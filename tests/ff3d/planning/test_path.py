@@ -122,6 +122,7 @@ def test_frame_from_direction_is_a_rotation() -> None:
         assert np.linalg.det(R) == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_projection_matches_a_point_by_point_search() -> None:
     """``project`` (blocks of points against every segment) equals a plain nearest-point
     search per point and per segment, for points on, off and beyond a dense polyline."""

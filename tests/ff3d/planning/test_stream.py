@@ -101,6 +101,7 @@ def test_update_has_no_euler_singularity_at_a_horizontal_stream() -> None:
         )
 
 
+@pytest.mark.slow
 def test_compiled_twins_equal_the_plain_functions(rng: np.random.Generator) -> None:
     for _ in range(50):
         R_plan = tf.so3_exp(rng.normal(size=3))
@@ -130,6 +131,7 @@ def test_compiled_twins_equal_the_plain_functions(rng: np.random.Generator) -> N
             np.testing.assert_allclose(M, 0.5 + extra, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_damped_twins_equal_the_plain_functions(rng: np.random.Generator) -> None:
     from ff3d.planning.stream import (
         damped_update,

@@ -101,6 +101,7 @@ def outcome(data: bytes, source: str = "fuzz.yaml") -> str:
     return "ok"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(NASTY))
 def test_a_nasty_scene_file_is_refused_by_name(name: str, tmp_path: Path) -> None:
     text, msg, field = NASTY[name]

@@ -50,6 +50,7 @@ def test_opw_all_matches_ik_all(name: str) -> None:
     assert len(statuses) >= 3  # reached, out of reach and joint-limited poses were tried
 
 
+@pytest.mark.slow
 def test_an_arm_that_is_not_opw_is_studied_by_the_numeric_ik() -> None:
     """The kernel's other branch (the numeric IK's one solution): a UR10e before the wall
     reaches targets, each with the nozzle the stream's length from its point."""

@@ -164,6 +164,7 @@ def test_the_place_file_ranks_every_base_and_maps_them(wall: Scene, placed: Plac
     assert place_figure_png(placed)[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_a_target_nobody_reaches_is_reported_by_region() -> None:
     # the region runs on to y = 1.6 m: its far end is out of every base's reach
     scene = scene_from_dict(wall_doc(y1=1.6))
@@ -211,6 +212,7 @@ def test_two_stations_blend_their_seam_within_tolerance(covered: CoverResult) ->
         assert w[seam] @ ok(f[seam]) / w[seam].sum() < 0.6
 
 
+@pytest.mark.slow
 def test_the_cover_file_holds_a_complete_plan_per_station(covered: CoverResult) -> None:
     doc = json.loads(cover_json_bytes(covered))
     assert doc["format"] == COVER_FORMAT and doc["station_count"] == len(doc["stations"]) == 2

@@ -7,11 +7,13 @@ code before the rewrite)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ff3d.stations.reach import REACHED
 from tests.ff3d.stations.reach_reference import ARRAYS, REFERENCE, study_girder
 
 
+@pytest.mark.slow
 def test_girder_study_matches_reference() -> None:
     with np.load(REFERENCE) as z:
         want = {k: z[k] for k in z.files}

@@ -175,6 +175,7 @@ def test_a_faces_raster_fits_its_closed_edges_and_reaches_past_its_open_ones() -
     assert ev.min() < lo[0] or ev.max() > hi[0]
 
 
+@pytest.mark.slow
 def test_one_map_lies_over_every_face_and_the_planned_path_visits_each() -> None:
     scene = load_scene(ROOT / "scenes" / "girder_bay.yaml")
     geometry = SceneGeometry(scene)
