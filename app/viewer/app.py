@@ -233,7 +233,7 @@ class ViewerApp:
     def _listen(self) -> None:
         self.session.on_scene_change(lambda _scene, gen: self._edited(gen))
         self.session.subscribe(self._on_result)
-        self.session.on_stage(self.work.update)
+        self.session.on_stage(self.work.update_soon)  # never holds the planner up
         self.session.on_task(self.work.update)
         self.kernels.listeners.append(self.work.update)
         self.compiles.listeners.append(self.work.update)
@@ -243,8 +243,11 @@ class ViewerApp:
         compiling = self.kernels.compiling_for_s()
         if compiling is None and self.compiles.running and self.compiles.since is not None:
             compiling = time.monotonic() - self.compiles.since  # in this process
-        with self._lock:
-            result, unreachable = self.result, dict(self.unreachable)
+        # Read without the app's lock: this runs on the planner's and the checker's
+        # threads (their stage listeners), which must never wait for a redraw to end.
+        # Each attribute is replaced whole, never changed in place; a line drawn from a
+        # result and the reach of the edit after it is put right by the next refresh.
+        result, unreachable = self.result, self.unreachable
         n = 0 if result is None else len(status.plan_warnings(result, unreachable))
         return work_state(compiling, self.session.generation, result, n, self.session.task)
 

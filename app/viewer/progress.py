@@ -123,6 +123,9 @@ class WorkStatus:
         self.work: Work | None = None
         self._closed = False
         self._ticker: threading.Thread | None = None
+        self._soon = threading.Condition(self._lock)  # update_soon's requests
+        self._wanted = False
+        self._updater: threading.Thread | None = None
 
     def refresh(self) -> Work:
         """Show the current state (only what changed is sent) and return it."""
@@ -131,6 +134,32 @@ class WorkStatus:
     def update(self, *_: object) -> None:
         """:meth:`refresh`, as a listener (any arguments)."""
         self._refresh()
+
+    def update_soon(self, *_: object) -> None:
+        """:meth:`refresh` on the work line's own thread, as a listener that returns at
+        once: the planner calls its stage listeners before it plans, and the line's
+        sources may wait for the app's lock while a redraw holds it. Requests made
+        while one refresh runs are served by one more."""
+        with self._lock:
+            if self._closed:
+                return
+            self._wanted = True
+            if self._updater is None:
+                self._updater = threading.Thread(
+                    target=self._serve_soon, name="ff3d-work-line", daemon=True
+                )
+                self._updater.start()
+            self._soon.notify()
+
+    def _serve_soon(self) -> None:
+        while True:
+            with self._lock:
+                while not self._wanted and not self._closed:
+                    self._soon.wait()
+                if self._closed:
+                    return
+                self._wanted = False
+            self._refresh()
 
     def _refresh(self) -> Work:
         w = self._read()
@@ -163,6 +192,7 @@ class WorkStatus:
     def close(self) -> None:
         with self._lock:
             self._closed = True
+            self._soon.notify_all()
 
 
 def _html(w: Work) -> str:

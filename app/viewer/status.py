@@ -7,15 +7,38 @@ the colliding body and obstacle.
 
 from __future__ import annotations
 
+import threading
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
 from app.viewer.actions import Actions
 from app.viewer.bodies import body_label
 from app.viewer.session import PlanResult
+
+if TYPE_CHECKING:
+    from ff3d.planning.trajectory import Trajectory
+
+#: Each shown plan's summary, made once: the status shows it after the plan, after its
+#: check and after every edit (a millisecond each time, on the threads a drag waits
+#: for). A published plan is never changed (its check makes a new trajectory).
+_SUMMARIES: weakref.WeakKeyDictionary[Trajectory, dict[str, Any]] = weakref.WeakKeyDictionary()
+_SUMMARIES_LOCK = threading.Lock()
+
+
+def plan_summary(traj: Trajectory) -> dict[str, Any]:
+    """``traj.summary()`` of a published plan, made once (do not change the dict)."""
+    with _SUMMARIES_LOCK:
+        s = _SUMMARIES.get(traj)
+    if s is None:
+        s = traj.summary()
+        with _SUMMARIES_LOCK:
+            _SUMMARIES[traj] = s
+    return s
+
 
 #: Most warnings listed (the rest are counted).
 MAX_WARNINGS = 8
@@ -75,7 +98,7 @@ def plan_warnings(
             )
         )
     if result.verify_state == "done" and traj.verification is not None:
-        s = traj.summary()
+        s = plan_summary(traj)
         dt = traj.scene.planner.dt_s
         for c in s.get("collisions") or []:
             t = float(c.get("first_time_s", (c.get("first_step") or 0) * dt))
@@ -116,7 +139,7 @@ def summary_markdown(result: PlanResult | None, planning: bool) -> str:
     if result.traj is None:
         return f"**No plan**{head}: {result.error}"
     traj = result.traj
-    s = traj.summary()
+    s = plan_summary(traj)
     lines = [
         f"**{s['steps']} steps**, sim **{s['sim_time_s']:.1f} s**, compute "
         f"**{1e3 * s['compute_time_s']:.0f} ms**{head}",

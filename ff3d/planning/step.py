@@ -183,7 +183,9 @@ def joint_limit_moment_nb(
                 M[a] += torque[j] * (q_turned[j] - q[j]) / h
 
 
-@nb.njit(cache=True)
+# nogil: the step loop releases the GIL, so that an app's threads (its drawing, the
+# editing of the next drag) go on beside a plan instead of waiting for it.
+@nb.njit(cache=True, nogil=True)
 def run_steps_nb(
     kin, ik_args, obstacles, fields, dynamics, joint_limits, T_nozzle_flange, spots, R_plan,
     q_home, outputs,

@@ -301,7 +301,7 @@ def _event(events, n_ev, k, j, o, kind, best, c, d):  # pragma: no cover - compi
     return n_ev + 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)  # beside an app's drawing threads (as the step loop)
 def clearance_steps_nb(
     kin, bodies, q, nozzle, spot, stop, painted, obstacles, k0, contact_tol, state, out
 ):  # pragma: no cover
