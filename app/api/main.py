@@ -158,6 +158,31 @@ def _add_middleware(
         )
 
 
+def _set_state(
+    app: FastAPI,
+    settings: ApiSettings,
+    state_dir: Path | None,
+    scans_dir: Path | None,
+    kernels: Kernels | None,
+    pool: PlanPool | None,
+) -> None:
+    """:func:`create_api`'s ``app.state``: the settings, the folders, the kernels, the
+    shared pool and the scan store (checked against each other)."""
+    app.state.settings = settings
+    app.state.state_dir = state_dir
+    app.state.kernels = kernels
+    if pool is not None and (pool.limits != settings.plan_limits() or pool.workers != settings.workers):  # fmt: skip
+        raise ValueError("the pool's limits and workers must be the settings'")
+    app.state.shared_pool = pool
+    if scans_dir is None and state_dir is not None:
+        scans_dir = state_dir.parent / SCANS_FOLDER
+    if pool is not None and scans_dir is not None:  # its workers would not see the store
+        raise ValueError("a shared pool's workers started before this app's scan store")
+    # registered now, before the pool starts: its workers find the uploaded scans
+    app.state.scans = None if scans_dir is None else ScanStore(scans_dir, settings.scan_limits())
+    app.state.scan_uploads = scans.UploadGate(settings.max_scan_uploads)
+
+
 def create_api(
     settings: ApiSettings | None = None,
     *,
@@ -202,19 +227,7 @@ def create_api(
         description=_description(settings),
         lifespan=_lifespan,
     )
-    app.state.settings = settings
-    app.state.state_dir = state_dir
-    app.state.kernels = kernels
-    if pool is not None and (pool.limits != settings.plan_limits() or pool.workers != settings.workers):  # fmt: skip
-        raise ValueError("the pool's limits and workers must be the settings'")
-    app.state.shared_pool = pool
-    if scans_dir is None and state_dir is not None:
-        scans_dir = state_dir.parent / SCANS_FOLDER
-    if pool is not None and scans_dir is not None:  # its workers would not see the store
-        raise ValueError("a shared pool's workers started before this app's scan store")
-    # registered now, before the pool starts: its workers find the uploaded scans
-    app.state.scans = None if scans_dir is None else ScanStore(scans_dir, settings.scan_limits())
-    app.state.scan_uploads = scans.UploadGate(settings.max_scan_uploads)
+    _set_state(app, settings, state_dir, scans_dir, kernels, pool)
     _add_middleware(app, settings, token, cors_origins)
     install_handlers(app)
     routers = (data, plan, export, jobs, sweeps, scans, stations)

@@ -298,6 +298,28 @@ def write_files(fmt: Format, files: dict[str, bytes], out: str | os.PathLike[str
     return paths
 
 
+def _problems(
+    doc: dict[str, Any],
+    td: TimedTrajectory,
+    limits: JointLimits,
+    names: tuple[str, ...],
+    force: bool,
+) -> list[str]:
+    """What keeps a plan from being exported: its own checks' failures and the timed
+    trajectory's first limit violations; raised as an :class:`ExportError` unless
+    ``force`` (then the program's warning header)."""
+    problems = plan_problems(doc)
+    for v in limit_violations(td.time, td.joints, limits, names)[:3]:
+        problems.append(f"{v['joint']} {v['kind']} {v['value']:.4g} above its limit {v['limit']:.4g} at sample {v['step']}")  # fmt: skip
+    if problems and not force:
+        raise ExportError(
+            "the plan failed its checks (export with force to write it anyway, with a warning): "
+            + "; ".join(problems[:5])
+            + (f"; and {len(problems) - 5} more" if len(problems) > 5 else "")
+        )
+    return problems
+
+
 def export_plan(
     plan: dict[str, Any] | str | os.PathLike[str],
     fmt: str | None = None,
@@ -333,16 +355,8 @@ def export_plan(
     format_ = _choose_format(fmt, spec, profile)
     s = spec.speed_scale if speed_scale is None else speed_scale
     limits = joint_limits(robot.velocity_limits, profile, speed_scale=s, names=robot.joint_names)
-    problems = plan_problems(doc)
     td, retimed = plan_timed_trajectory(doc, limits)
-    for v in limit_violations(td.time, td.joints, limits, robot.joint_names)[:3]:
-        problems.append(f"{v['joint']} {v['kind']} {v['value']:.4g} above its limit {v['limit']:.4g} at sample {v['step']}")  # fmt: skip
-    if problems and not force:
-        raise ExportError(
-            "the plan failed its checks (export with force to write it anyway, with a warning): "
-            + "; ".join(problems[:5])
-            + (f"; and {len(problems) - 5} more" if len(problems) > 5 else "")
-        )
+    problems = _problems(doc, td, limits, robot.joint_names, force)
     program = build_program(doc, format_, robot, profile, td, spec)
     program.forced = problems
     files = format_.render(program)
