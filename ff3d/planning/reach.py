@@ -40,14 +40,31 @@ REASONS = {IK_UNREACHABLE: "out of reach", IK_JOINT_LIMIT: "joint limit"}
 def reach_nb(ik_args, T_flanges, q_home, status, info):  # pragma: no cover - compiled
     """IK of every flange pose ``T_flanges`` (N, 4, 4) nearest to ``q_home``: the status
     codes into ``status`` (N,) and the IK's detail into ``info`` (N, 3) (see
-    :func:`ff3d.kinematics.ik.ik_all_nb`)."""
+    :func:`ff3d.kinematics.ik.ik_all_nb`).
+
+    An arm of the closed form is solved from ``q_home`` at every pose. The numeric IK is
+    warm-started from the last pose's solution where that one was found (the poses are a
+    path's steps, each near the last); a pose it does not solve so is solved from
+    ``q_home`` as before, so every pose reached from ``q_home`` is reached, and a pose
+    not reached has the same status and detail. From ``q_home`` at every step, most
+    steps fell through to the IK's seeds: 0.5 s of a UR10e's first plan."""
     q = np.empty(6)
     detail = np.zeros(3)
+    numeric = ik_args[0] != 0
+    seed = q_home.copy()
+    warm = False  # seed is the last pose's solution, not q_home
     for i in range(T_flanges.shape[0]):
         detail[:] = 0.0
         # np.bool_(True), not True: a literal argument makes numba compile the IK again
-        status[i] = ik_nearest_nb(ik_args, T_flanges[i], q_home, np.bool_(True), q, detail)
+        st = ik_nearest_nb(ik_args, T_flanges[i], seed, np.bool_(True), q, detail)
+        if numeric and st != IK_OK and warm:  # as before: from the home joints
+            detail[:] = 0.0
+            st = ik_nearest_nb(ik_args, T_flanges[i], q_home, np.bool_(True), q, detail)
+        status[i] = st
         info[i] = detail
+        if numeric:
+            warm = st == IK_OK
+            seed[:] = q if warm else q_home
 
 
 @dataclass(frozen=True)
