@@ -30,7 +30,7 @@ import viser
 
 from app.service.kernels import Kernels, watch_compiles
 from app.service.scans import ScanLimits, ScanStore
-from app.viewer import camera, plots, status
+from app.viewer import camera, icons, plots, status
 from app.viewer.actions import Actions
 from app.viewer.controls import (
     compare,
@@ -58,6 +58,8 @@ from app.viewer.upload_cap import UploadCaps
 from app.viewer.wiring import Messages, Wiring
 from ff3d.errors import InputError
 from ff3d.scene import Scene
+
+icons.install()  # before the side panel is built: its icons read in one pass
 
 WELCOME = (
     "Click the work surface to add waypoints (Reachable area in the legend under View "
