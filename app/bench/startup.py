@@ -88,17 +88,34 @@ def wall_times(args: list[str], repeats: int, cmd: list[str] = FF3D) -> dict[str
     }
 
 
-def _fresh_env(cache: str, pycache: str) -> dict[str, str]:
-    """The environment of a fresh install: numba's cache and Python's bytecode of ff3d
-    in new folders (the third-party packages keep the bytecode pip wrote)."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPYCACHEPREFIX": pycache}
+def _fresh_env(cache: str) -> dict[str, str]:
+    """The environment of a fresh install: numba's cache in a new folder, and no
+    bytecode of ff3d's and app's own modules (:func:`_clear_bytecode`; a fresh clone has
+    none), while the third-party packages keep the bytecode pip wrote. (Not
+    ``PYTHONPYCACHEPREFIX``: under it Python reads every module's bytecode from the new
+    folder, so every third-party module would be compiled from source again.)"""
+    _clear_bytecode()
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
+def _clear_bytecode() -> None:
+    """Remove the bytecode of the project's own packages (``ff3d``, ``app``)."""
+    import shutil
+
+    import app
+    import ff3d
+
+    for package in (ff3d, app):
+        assert package.__file__ is not None
+        for folder in Path(package.__file__).parent.rglob("__pycache__"):
+            shutil.rmtree(folder, ignore_errors=True)
+
+
 def first_run(scenes: list[str] | None = None) -> dict[str, Any]:
     """The first run of every shipped scene after the README's install, from empty
-    caches (numba's and ff3d's bytecode in new temporary folders): the install's
+    caches (numba's in a new temporary folder, ff3d's and app's bytecode removed): the install's
     ``ff3d compile`` (``compile``: wall and CPU s), then ``ff3d plan SCENE`` of each
     scene in a fresh process (``scenes``: wall and CPU s each), the REST API's first
     start (:func:`api_first_plan`) and the app's (:func:`app_first_plan`) on that cache;
@@ -108,11 +125,8 @@ def first_run(scenes: list[str] | None = None) -> dict[str, Any]:
 
     names = scenes if scenes is not None else list_scenes()
     out: dict[str, Any] = {}
-    with (
-        tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache,
-        tempfile.TemporaryDirectory(prefix="ff3d-bench-pyc-") as pyc,
-    ):
-        env = _fresh_env(cache, pyc)
+    with tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache:
+        env = _fresh_env(cache)
         wall, cpu = _timed([*FF3D, "compile"], env=env)
         out["compile"] = {"wall_s": wall, "cpu_s": cpu}
         out["scenes"] = {}
@@ -121,11 +135,8 @@ def first_run(scenes: list[str] | None = None) -> dict[str, Any]:
             out["scenes"][name] = {"wall_s": wall, "cpu_s": cpu}
         out["api"] = api_first_plan(env=env)
         out["app"] = app_first_plan(env=env)
-    with (
-        tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache,
-        tempfile.TemporaryDirectory(prefix="ff3d-bench-pyc-") as pyc,
-    ):
-        wall, cpu = _timed([*FF3D, "plan", "case1_ceiling"], env=_fresh_env(cache, pyc))
+    with tempfile.TemporaryDirectory(prefix="ff3d-bench-numba-") as cache:
+        wall, cpu = _timed([*FF3D, "plan", "case1_ceiling"], env=_fresh_env(cache))
         out["uncompiled"] = {"wall_s": wall, "cpu_s": cpu}
     return out
 
