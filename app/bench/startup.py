@@ -101,16 +101,15 @@ def _fresh_env(cache: str) -> dict[str, str]:
 
 
 def _clear_bytecode() -> None:
-    """Remove the bytecode of the project's own packages (``ff3d``, ``app``)."""
-    import shutil
-
+    """Remove the bytecode of the project's own packages (``ff3d``, ``app``): the
+    ``.pyc`` files only (numba's kernel cache lives in the same ``__pycache__`` folders)."""
     import app
     import ff3d
 
     for package in (ff3d, app):
         assert package.__file__ is not None
-        for folder in Path(package.__file__).parent.rglob("__pycache__"):
-            shutil.rmtree(folder, ignore_errors=True)
+        for pyc in Path(package.__file__).parent.rglob("__pycache__/*.pyc"):
+            pyc.unlink(missing_ok=True)
 
 
 def first_run(scenes: list[str] | None = None) -> dict[str, Any]:
