@@ -38,7 +38,7 @@ config: Any = _numba_config
 
 #: The modules that define compiled kernels.
 KERNEL_MODULES = (
-    "ff3d.geometry.transforms", "ff3d.geometry.bvh", "ff3d.geometry.focal", "ff3d.geometry.cloud",
+    "ff3d.geometry.transforms", "ff3d.geometry.traversal", "ff3d.geometry.bvh", "ff3d.geometry.focal", "ff3d.geometry.cloud",
     "ff3d.geometry.distance", "ff3d.geometry.cloud_distance",
     "ff3d.kinematics.robot", "ff3d.kinematics.ik_common", "ff3d.kinematics.numeric_ik",
     "ff3d.kinematics.opw", "ff3d.kinematics.ik", "ff3d.coverage.spray", "ff3d.coverage.deposit",

@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 from ff3d._compile import key_on_sources
 from ff3d.errors import CloudError
 from ff3d.geometry.transforms import FloatArray
+from ff3d.geometry.traversal import push_children_nb
 
 key_on_sources(__file__)  # this module's kernels are keyed on every kernel source (ff3d._compile)
 
@@ -319,20 +320,7 @@ def cloud_min_focal_sum_nb(
             left = node_first[node]
             bl = _inflated_bound(la, lb, node_box[left], m, best)
             br = _inflated_bound(la, lb, node_box[left + 1], m, best)
-            if bl <= br:
-                if br < best:
-                    stack[sp] = left + 1
-                    sp += 1
-                if bl < best:
-                    stack[sp] = left
-                    sp += 1
-            else:
-                if bl < best:
-                    stack[sp] = left
-                    sp += 1
-                if br < best:
-                    stack[sp] = left + 1
-                    sp += 1
+            sp = push_children_nb(stack, sp, left, bl, br, best)
     return best, best_obs, best_el
 
 

@@ -33,6 +33,7 @@ import numba as nb
 import numpy as np
 
 from ff3d._compile import key_on_sources
+from ff3d.geometry.traversal import push_children_nb
 
 key_on_sources(__file__)  # this module's kernels are keyed on every kernel source (ff3d._compile)
 
@@ -485,20 +486,7 @@ def body_mesh_dist(kind, h, R, t, ext, mesh, o, cutoff, hint, d0, stack, W, d): 
         left = node_first[node]
         bl = box_gap(t, ext, node_box[left])
         br = box_gap(t, ext, node_box[left + 1])
-        if bl <= br:
-            if br < best:
-                stack[sp] = left + 1
-                sp += 1
-            if bl < best:
-                stack[sp] = left
-                sp += 1
-        else:
-            if bl < best:
-                stack[sp] = left
-                sp += 1
-            if br < best:
-                stack[sp] = left + 1
-                sp += 1
+        sp = push_children_nb(stack, sp, left, bl, br, best)
     return best, exact, best_tri
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from ff3d._compile import key_on_sources
 from ff3d.geometry.cloud import cloud_hinted_nb, cloud_min_focal_sum_nb
+from ff3d.geometry.traversal import push_children_nb
 
 key_on_sources(__file__)  # this module's kernels are keyed on every kernel source (ff3d._compile)
 
@@ -323,21 +324,7 @@ def _walk(
         l_node = node_first[node]
         bl = _box_bound(W, o, node_box, l_node, best)
         br = _box_bound(W, o, node_box, l_node + 1, best)
-        # push the farther child first so that the nearer one is expanded first
-        if bl <= br:
-            if br < best:
-                stack[sp] = l_node + 1
-                sp += 1
-            if bl < best:
-                stack[sp] = l_node
-                sp += 1
-        else:
-            if bl < best:
-                stack[sp] = l_node
-                sp += 1
-            if br < best:
-                stack[sp] = l_node + 1
-                sp += 1
+        sp = push_children_nb(stack, sp, l_node, bl, br, best)  # the nearer expanded first
     return best, best_obs, best_tri, bx, by, bz
 
 
