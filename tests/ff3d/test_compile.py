@@ -34,6 +34,9 @@ print(caller())
 
 def _run(folder: Path, cache: Path) -> int:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": f"{folder}{os.pathsep}{ROOT}"}
+    # no bytecode of the callee: Python's own would be read again for a source of the
+    # same size and time, and this is numba's key under test, not Python's
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
     p = subprocess.run(
         [sys.executable, str(folder / "caller.py")],
         capture_output=True,
